@@ -1,0 +1,450 @@
+r"""Physical and numerical parameters of one swimmer simulation, in SI units.
+
+:class:`SwimmerParameters` is a frozen, validated dataclass; every field is a
+keyword with a default, so ``SwimmerParameters()`` is the paper's film in water
+driven as in the paper's bidirectional studies. The dimensionless groups of
+DESIGN section 1 are properties:
+
+    Fn = 12 mu omega W L^2 / (G h^3)      fluid number
+    Mn = 12 M B W L0 / (G h^2)            magnetic number (L0 = one magnetic part)
+    M* = Mn / Fn                          responsiveness
+    U* = U / (omega W^2 / L)              normalized swimming speed
+
+Defaults and their groups
+-------------------------
+L = 100 um, W = 20 um, h = 2 um, E = 490.6 kPa, nu = 0.3 (G = 188.69 kPa),
+mu = 1e-3 Pa s, L0 / L = 0.05, frequency 100 Hz (omega = 628.3 rad/s),
+B = 0.1 T and M = 6e5 pi A/m = 1.885e6 A/m give
+
+    Fn = 0.99896,   Mn = 299.69,   M* = 300 (exactly: here M* = M B / omega),
+
+the paper's bidirectional setting ``Mn = 300 Fn`` at ``Fn ~ 1``. (The paper works
+in the dimensionless groups only; M and B are one of many equivalent choices,
+use :meth:`SwimmerParameters.from_dimensionless` to set the groups directly.)
+
+Handedness of the bidirectional film (``phi0``)
+-----------------------------------------------
+The field at ``t = 0`` is ``B (0, cos phi0, sin phi0)``; the end ``x in [0, L0]``
+is magnetized along +y (field angle 0), the end ``x in [L - L0, L]`` along -y
+(angle pi). Before the field rotates, each end turns about x toward the field by
+the shorter way: the first by ``phi0`` (wrapped to ``(-pi, pi]``), the second by
+``phi0 - pi``. Hence
+
+* ``0 < phi0 < pi``: the first end turns positively and the second negatively
+  about +x: ``psi(0) > psi(L)`` (``psi`` decreases along x; solver twist
+  ``theta(0) = psi(0) - psi(L) > 0``), approaching +pi for strong fields.
+* ``pi < phi0 < 2 pi``: the mirror image, ``theta(0) < 0``.
+* ``phi0 = 0`` or ``pi`` (mod 2 pi): one end is aligned with the field and the
+  other anti-aligned; both couples vanish and the handedness is undetermined
+  (set by ``imperfection`` or round-off). Avoid it for the bidirectional design.
+
+The default ``phi0 = pi/2`` (field along +z) is the symmetric choice: both ends
+feel the largest couple, in opposite senses, and the twist is right-handed in
+the sense ``theta(0) > 0``. For the unidirectional design ``phi0`` only sets the
+initial phase of the field.
+
+This module imports nothing else from the package.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ["SwimmerParameters", "DESIGNS", "MESH_GRADINGS"]
+
+DESIGNS = ("bidirectional", "unidirectional")
+MESH_GRADINGS = ("uniform", "cosine")
+
+# (field name, lower, lower inclusive, upper, upper inclusive) for float fields
+_FLOAT_RANGES = {
+    "length": (0.0, False, math.inf, False),
+    "width": (0.0, False, math.inf, False),
+    "thickness": (0.0, False, math.inf, False),
+    "youngs_modulus": (0.0, False, math.inf, False),
+    "poisson_ratio": (-1.0, False, 0.5, False),
+    "viscosity": (0.0, False, math.inf, False),
+    "magnetization": (0.0, True, math.inf, False),
+    "field": (0.0, True, math.inf, False),
+    "frequency": (0.0, True, math.inf, False),
+    "phi0": (-math.inf, False, math.inf, False),
+    "imperfection": (0.0, True, 0.1, False),
+    "newton_tol": (0.0, False, 1e-2, True),
+}
+# int fields: minimum
+_INT_MINIMA = {
+    "nx": 1,
+    "ny": 1,
+    "steps_per_period": 4,
+    "max_newton_iterations": 1,
+    "max_step_cuts": 0,
+}
+
+
+def _range_text(lo, lo_in, hi, hi_in):
+    if math.isinf(lo) and math.isinf(hi):
+        return "finite"
+    if math.isinf(hi):
+        return f"finite and {'>=' if lo_in else '>'} {lo:g}"
+    return f"in {'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def _check_float(name, value, lo, lo_in, hi, hi_in):
+    allowed = _range_text(lo, lo_in, hi, hi_in)
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number {allowed}, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number {allowed}, got {value!r}") from None
+    ok = (math.isfinite(v)
+          and (v >= lo if lo_in else v > lo)
+          and (v <= hi if hi_in else v < hi))
+    if not ok:
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return v
+
+
+def _check_int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, int) and not _is_integer(value):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _is_integer(value):
+    """True for integer-like scalars (e.g. numpy integers), without importing numpy."""
+    return hasattr(value, "__index__") and not isinstance(value, float)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwimmerParameters:
+    """Parameters of a partially magnetic film swimmer (SI units, validated).
+
+    All fields are keyword-only and defaulted; unknown keywords raise
+    ``TypeError``, invalid values ``ValueError`` naming the field, the value and
+    the allowed range. Floats are stored as ``float``, counts as ``int``.
+
+    Parameters
+    ----------
+    design : {'bidirectional', 'unidirectional'}
+        Magnetic layout (DESIGN section 1): one magnetic end magnetized +y, or two
+        ends magnetized +y (x in [0, L0]) and -y (x in [L - L0, L]).
+    length, width, thickness : float
+        Film length L (along x), width W (along y), thickness h (along z), m (> 0).
+    youngs_modulus : float
+        E, Pa (> 0).
+    poisson_ratio : float
+        nu, in (-1, 0.5).
+    viscosity : float
+        Fluid dynamic viscosity mu, Pa s (> 0).
+    magnetization : float
+        Remanent magnetization magnitude M of the magnetic part(s), A/m (>= 0).
+    magnetic_fraction : float
+        L0 / L, length fraction of one magnetic part: in (0, 1] for
+        'unidirectional', (0, 0.5] for 'bidirectional'.
+    field : float
+        Field magnitude B, T (>= 0).
+    frequency : float
+        Field rotation frequency, Hz (>= 0); ``omega = 2 pi frequency``.
+    phi0 : float
+        Initial field angle, rad: ``B(0) = B (0, cos phi0, sin phi0)``. Sets the
+        handedness of the bidirectional twist (module docstring).
+    imperfection : float
+        Dimensionless amplitude of an initial out-of-plane / twist imperfection
+        of the flat film (relative out-of-plane deflection, or twist in rad, as
+        the solver defines it), in [0, 0.1); 0 is a perfectly flat film. It
+        decides the handedness when ``phi0`` does not (``phi0 = 0`` or ``pi``).
+    nx, ny : int
+        Mesh cells along x and across the width (>= 1). The magnetic boundaries
+        ``x = L0`` (and ``L - L0``) must be grid lines, so nx must leave one
+        interior grid line per boundary: nx >= 2 (unidirectional, L0 < L),
+        nx >= 3 (bidirectional, L0 < L/2).
+    mesh_grading : {'uniform', 'cosine'}
+        Grid spacing (cosine: refined toward the edges, see :mod:`swimmer_fmu.mesh`).
+    steps_per_period : int
+        Time steps per field period (>= 4; DESIGN asks >= 32 for production).
+    newton_tol : float
+        Relative residual tolerance of the Newton iterations, in (0, 1e-2].
+    max_newton_iterations : int
+        Newton iterations per step before the step is cut (>= 1).
+    max_step_cuts : int
+        Successive step halvings allowed before the step fails (>= 0).
+
+    Examples
+    --------
+    >>> p = SwimmerParameters()
+    >>> round(p.fluid_number, 4), round(p.magnetic_number, 2), round(p.responsiveness, 6)
+    (0.999, 299.69, 300.0)
+    >>> q = SwimmerParameters.from_dimensionless(10, 5, 0.1, design="unidirectional")
+    >>> round(q.fluid_number, 12), round(q.magnetic_number, 12)
+    (10.0, 5.0)
+    """
+
+    design: str = "bidirectional"
+    length: float = 100e-6
+    width: float = 20e-6
+    thickness: float = 2e-6
+    youngs_modulus: float = 490.6e3
+    poisson_ratio: float = 0.3
+    viscosity: float = 1e-3
+    magnetization: float = 6e5 * math.pi
+    magnetic_fraction: float = 0.05
+    field: float = 0.1
+    frequency: float = 100.0
+    phi0: float = 0.5 * math.pi
+    imperfection: float = 0.0
+    nx: int = 20
+    ny: int = 4
+    mesh_grading: str = "cosine"
+    steps_per_period: int = 32
+    newton_tol: float = 1e-8
+    max_newton_iterations: int = 25
+    max_step_cuts: int = 6
+
+    def __post_init__(self):
+        if self.design not in DESIGNS:
+            raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
+        if self.mesh_grading not in MESH_GRADINGS:
+            raise ValueError(f"mesh_grading must be one of {MESH_GRADINGS}, "
+                             f"got {self.mesh_grading!r}")
+        for name, rng in _FLOAT_RANGES.items():
+            object.__setattr__(self, name, _check_float(name, getattr(self, name), *rng))
+        for name, minimum in _INT_MINIMA.items():
+            object.__setattr__(self, name, _check_int(name, getattr(self, name), minimum))
+        hi = 0.5 if self.design == "bidirectional" else 1.0
+        object.__setattr__(self, "magnetic_fraction", _check_float(
+            "magnetic_fraction", self.magnetic_fraction, 0.0, False, hi, True))
+        need = len(self.magnetic_boundaries) + 1
+        if self.nx < need:
+            raise ValueError(
+                f"nx must be >= {need} for the {self.design} design with magnetic_fraction "
+                f"{self.magnetic_fraction:g} (magnetic boundaries at x = "
+                f"{[round(x, 15) for x in self.magnetic_boundaries]} m must be interior "
+                f"grid lines), got {self.nx}")
+
+    # ------------------------------------------------------------------ derived
+
+    @property
+    def shear_modulus(self):
+        """G = E / (2 (1 + nu)), Pa."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def omega(self):
+        """Field angular frequency 2 pi frequency, rad/s."""
+        return 2.0 * math.pi * self.frequency
+
+    @property
+    def period(self):
+        """Field period 1 / frequency, s (inf for a static field)."""
+        return math.inf if self.frequency == 0.0 else 1.0 / self.frequency
+
+    @property
+    def time_step(self):
+        """Default time step period / steps_per_period, s (inf for a static field)."""
+        return self.period / self.steps_per_period
+
+    @property
+    def magnetic_length(self):
+        """L0 = magnetic_fraction * length, m (one magnetic part)."""
+        return self.magnetic_fraction * self.length
+
+    @property
+    def magnetic_intervals(self):
+        """Magnetic parts as a list of ``(x0, x1, sign)``: x range (m), magnetization +-y.
+
+        Unidirectional ``[(0, L0, +1)]``; bidirectional
+        ``[(0, L0, +1), (L - L0, L, -1)]``. The reference magnetization of a part
+        is ``sign * magnetization * e_y``.
+        """
+        L, L0 = self.length, self.magnetic_length
+        if self.design == "unidirectional":
+            return [(0.0, L0, +1)]
+        return [(0.0, L0, +1), (L - L0, L, -1)]
+
+    @property
+    def magnetic_boundaries(self):
+        """Sorted interior x positions (m) where magnetization starts or stops.
+
+        These must be grid lines of the film mesh (``film_mesh(..., x_lines=...)``).
+        """
+        L = self.length
+        xs = {x for x0, x1, _ in self.magnetic_intervals for x in (x0, x1)}
+        tol = 1e-12 * L
+        out = []
+        for x in sorted(xs):
+            if tol < x < L - tol and not any(abs(x - y) <= tol for y in out):
+                out.append(x)
+        return tuple(out)
+
+    @property
+    def magnetic_volume(self):
+        """Total magnetized volume (all parts) W h L0 * parts, m^3."""
+        return len(self.magnetic_intervals) * self.width * self.thickness * self.magnetic_length
+
+    @property
+    def fluid_number(self):
+        """Fn = 12 mu omega W L^2 / (G h^3) (dimensionless)."""
+        return (12.0 * self.viscosity * self.omega * self.width * self.length**2
+                / (self.shear_modulus * self.thickness**3))
+
+    @property
+    def magnetic_number(self):
+        """Mn = 12 M B W L0 / (G h^2) (dimensionless; L0 is one magnetic part)."""
+        return (12.0 * self.magnetization * self.field * self.width * self.magnetic_length
+                / (self.shear_modulus * self.thickness**2))
+
+    @property
+    def responsiveness(self):
+        """M* = Mn / Fn (dimensionless).
+
+        For a static field (Fn = 0): ``inf`` if Mn > 0, ``nan`` if Mn = 0 too
+        (nothing drives the film). Mn = 0 with Fn > 0 gives 0.
+        """
+        fn, mn = self.fluid_number, self.magnetic_number
+        if fn > 0.0:
+            return mn / fn
+        return math.inf if mn > 0.0 else math.nan
+
+    @property
+    def speed_scale(self):
+        """omega W^2 / L, m/s: U* = U / speed_scale (0 for a static field)."""
+        return self.omega * self.width**2 / self.length
+
+    @property
+    def aspect_ratio(self):
+        """L / W (dimensionless)."""
+        return self.length / self.width
+
+    def dimensionless_groups(self):
+        """The groups that fix U* and the twist profile (DESIGN section 1).
+
+        Returns
+        -------
+        dict
+            ``fluid_number``, ``magnetic_number``, ``responsiveness``,
+            ``magnetic_fraction``, ``length_to_width`` (L/W), ``width_to_thickness``
+            (W/h), ``poisson_ratio`` (floats), and the non-physical settings that
+            must also match: ``design``, ``phi0``, ``imperfection``, ``nx``, ``ny``,
+            ``mesh_grading``, ``steps_per_period``.
+        """
+        return {
+            "fluid_number": self.fluid_number,
+            "magnetic_number": self.magnetic_number,
+            "responsiveness": self.responsiveness,
+            "magnetic_fraction": self.magnetic_fraction,
+            "length_to_width": self.length / self.width,
+            "width_to_thickness": self.width / self.thickness,
+            "poisson_ratio": self.poisson_ratio,
+            "design": self.design,
+            "phi0": self.phi0,
+            "imperfection": self.imperfection,
+            "nx": self.nx,
+            "ny": self.ny,
+            "mesh_grading": self.mesh_grading,
+            "steps_per_period": self.steps_per_period,
+        }
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_dimensionless(cls, fluid_number, magnetic_number, magnetic_fraction,
+                           design="bidirectional", **overrides):
+        """Parameters reproducing the given Fn and Mn exactly (to round-off).
+
+        Geometry, material, viscosity and field keep their defaults unless given
+        in ``overrides``; the frequency is solved from Fn and the magnetization
+        from Mn:
+
+            frequency     = Fn G h^3 / (24 pi mu W L^2),
+            magnetization = Mn G h^2 / (12 B W L0).
+
+        Parameters
+        ----------
+        fluid_number : float
+            Fn (>= 0, finite); 0 is a static field.
+        magnetic_number : float
+            Mn (>= 0, finite).
+        magnetic_fraction : float
+            L0 / L (range as for the field of that name).
+        design : {'bidirectional', 'unidirectional'}
+        **overrides
+            Any other field (e.g. ``length=1e-3, viscosity=1.0, field=0.02``),
+            except ``frequency`` and ``magnetization``, which are solved for.
+
+        Returns
+        -------
+        SwimmerParameters
+
+        Raises
+        ------
+        ValueError
+            Fn or Mn negative or non-finite, Mn > 0 with ``field = 0`` (no
+            magnetization can meet it), or any invalid field.
+        TypeError
+            ``frequency`` or ``magnetization`` in ``overrides``, or an unknown name.
+        """
+        for name in ("frequency", "magnetization"):
+            if name in overrides:
+                raise TypeError(f"from_dimensionless() solves {name} from the dimensionless "
+                                f"groups; do not pass {name}={overrides[name]!r}")
+        fn = _check_float("fluid_number", fluid_number, 0.0, True, math.inf, False)
+        mn = _check_float("magnetic_number", magnetic_number, 0.0, True, math.inf, False)
+        base = cls(design=design, magnetic_fraction=magnetic_fraction, **overrides)
+        G, h, W, L = base.shear_modulus, base.thickness, base.width, base.length
+        frequency = fn * G * h**3 / (24.0 * math.pi * base.viscosity * W * L**2)
+        if mn == 0.0:
+            magnetization = 0.0
+        elif base.field == 0.0:
+            raise ValueError(f"magnetic_number = {magnetic_number!r} > 0 cannot be met with "
+                             "field = 0 T; pass field > 0")
+        else:
+            magnetization = mn * G * h**2 / (12.0 * base.field * W * base.magnetic_length)
+        return base.replace(frequency=frequency, magnetization=magnetization)
+
+    def replace(self, **changes):
+        """A copy with some fields changed, validated (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self):
+        """Plain ``dict`` of the fields (str, float, int): JSON-serializable."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data):
+        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
+        return cls(**dict(data))
+
+    def __str__(self):
+        rows = [
+            ("design", self.design, ""),
+            ("length L", f"{self.length:.6g}", "m"),
+            ("width W", f"{self.width:.6g}", "m"),
+            ("thickness h", f"{self.thickness:.6g}", "m"),
+            ("Young's modulus E", f"{self.youngs_modulus:.6g}", "Pa"),
+            ("Poisson ratio nu", f"{self.poisson_ratio:.6g}", ""),
+            ("shear modulus G", f"{self.shear_modulus:.6g}", "Pa"),
+            ("viscosity mu", f"{self.viscosity:.6g}", "Pa s"),
+            ("magnetization M", f"{self.magnetization:.6g}", "A/m"),
+            ("magnetic fraction L0/L", f"{self.magnetic_fraction:.6g}", ""),
+            ("field B", f"{self.field:.6g}", "T"),
+            ("frequency", f"{self.frequency:.6g}", "Hz"),
+            ("omega", f"{self.omega:.6g}", "rad/s"),
+            ("phi0", f"{self.phi0:.6g}", "rad"),
+            ("imperfection", f"{self.imperfection:.6g}", ""),
+            ("mesh", f"nx = {self.nx}, ny = {self.ny}, {self.mesh_grading}", ""),
+            ("steps per period", f"{self.steps_per_period}", ""),
+            ("Newton", f"tol {self.newton_tol:g}, max {self.max_newton_iterations} it, "
+                       f"max {self.max_step_cuts} step cuts", ""),
+            ("fluid number Fn", f"{self.fluid_number:.6g}", ""),
+            ("magnetic number Mn", f"{self.magnetic_number:.6g}", ""),
+            ("responsiveness M*", f"{self.responsiveness:.6g}", ""),
+            ("speed scale omega W^2/L", f"{self.speed_scale:.6g}", "m/s"),
+        ]
+        width = max(len(k) for k, _, _ in rows)
+        lines = ["SwimmerParameters"]
+        lines += [f"  {k:<{width}}  {v}{(' ' + u) if u else ''}" for k, v, u in rows]
+        return "\n".join(lines)
