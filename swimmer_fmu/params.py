@@ -39,9 +39,11 @@ the shorter way: the first by ``phi0`` (wrapped to ``(-pi, pi]``), the second by
   (set by ``imperfection`` or round-off). Avoid it for the bidirectional design.
 
 The default ``phi0 = pi/2`` (field along +z) is the symmetric choice: both ends
-feel the largest couple, in opposite senses, and the twist is right-handed in
-the sense ``theta(0) > 0``. For the unidirectional design ``phi0`` only sets the
-initial phase of the field.
+feel the largest couple, in opposite senses, and ``theta(0) > 0``: ``psi``
+decreases along +x, a left-handed helicoid (``theta_max < 0`` in the sign
+convention of :mod:`swimmer_fmu.rft`, which then predicts swimming toward -x
+for a field turning positively about +x). For the unidirectional design
+``phi0`` only sets the initial phase of the field.
 
 This module imports nothing else from the package.
 """
