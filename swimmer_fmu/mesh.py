@@ -210,7 +210,7 @@ def _snap_lines(x, lines, length):
     taken = set()
     for xl in sorted(lines):
         if not (0.0 < xl < length):
-            if np.isclose(xl, 0.0) or np.isclose(xl, length):
+            if abs(xl) <= 1e-12 * length or abs(xl - length) <= 1e-12 * length:
                 continue
             raise ValueError(f"grid line at x = {xl!r} lies outside the film (0, {length})")
         cand = np.argsort(np.abs(x[1:-1] - xl)) + 1
