@@ -1,0 +1,416 @@
+"""Private kernels of the flat shell triangle (see :mod:`swimmer_fmu.shell`).
+
+Everything here is a free function over batches of elements, leading axis first,
+and (where noted) accepts complex input so that the corotational internal force
+can be differentiated exactly by the complex step: no ``abs``, no ``conj``, norms
+written as ``sqrt(sum(x * x))``, branches chosen on real parts only.
+
+Element local DOF order (18,): node-major ``[u, v, w, rx, ry, rz]`` for the three
+nodes, in the element frame (x, y in the element plane, z along its normal).
+Membrane DOFs are (u, v, rz), bending DOFs (w, rx, ry).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# ---------------------------------------------------------------------------
+# rotations
+# ---------------------------------------------------------------------------
+
+
+def skew(v):
+    """Skew matrices (..., 3, 3) of vectors v (..., 3): ``skew(a) @ b = a x b``."""
+    v = np.asarray(v)
+    z = np.zeros_like(v[..., 0])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def _cross(a, b):
+    """Cross product of (..., 3) arrays (complex-safe, broadcasting)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+
+
+def _dot(a, b):
+    return np.sum(a * b, axis=-1)
+
+
+def expm_so3(v):
+    """Rotation matrices exp(skew(v)) (..., 3, 3), Rodrigues, exact for any angle.
+
+    Complex-safe: the coefficients are even functions of the angle, evaluated as
+    functions of ``a2 = sum(v * v)`` (series below 1e-4 rad^2).
+    """
+    v = np.asarray(v)
+    a2 = _dot(v, v)
+    small = np.abs(np.real(a2)) < 1e-4
+    a2s = np.where(small, 1.0, a2)
+    a = np.sqrt(a2s)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s_ex = np.sin(a) / a
+        c_ex = (1.0 - np.cos(a)) / a2s
+    s_se = 1.0 - a2 / 6.0 + a2 * a2 / 120.0 - a2 ** 3 / 5040.0
+    c_se = 0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 ** 3 / 40320.0
+    s = np.where(small, s_se, s_ex)[..., None, None]
+    c = np.where(small, c_se, c_ex)[..., None, None]
+    S = skew(v)
+    eye = np.eye(3, dtype=np.result_type(v, float))
+    return eye + s * S + c * (S @ S)
+
+
+def log_so3_small(R):
+    """Rotation vectors (..., 3) of rotations R (..., 3, 3) with angle < pi (complex-safe).
+
+    Used for the element deformational rotations, which are small. Accuracy
+    degrades as the angle approaches pi (the axial part vanishes there); use
+    :func:`log_so3` for arbitrary rotations.
+    """
+    s = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2],
+                        R[..., 0, 2] - R[..., 2, 0],
+                        R[..., 1, 0] - R[..., 0, 1]], -1)
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    s2 = _dot(s, s)   # sin^2(angle)
+    small = (np.abs(np.real(s2)) < 1e-4) & (np.real(c) > 0)
+    s2s = np.where(small, 1.0, s2)
+    t = np.sqrt(s2s)  # sin(angle)
+    cs = np.where(np.real(c) > 0, c, -c)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ang = np.arctan(t / cs)
+        ang = np.where(np.real(c) > 0, ang, np.pi - ang)
+        g_ex = ang / t
+    # angle / sin(angle) as a series in sin^2 (asin(x)/x), cos > 0 branch
+    g_se = 1.0 + s2 / 6.0 + 3.0 * s2 ** 2 / 40.0 + 5.0 * s2 ** 3 / 112.0
+    g = np.where(small, g_se, g_ex)
+    return g[..., None] * s
+
+
+def log_so3(R):
+    """Rotation vectors (..., 3) of real rotation matrices R (..., 3, 3), angle in [0, pi]."""
+    R = np.asarray(R, float)
+    s = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2],
+                        R[..., 0, 2] - R[..., 2, 0],
+                        R[..., 1, 0] - R[..., 0, 1]], -1)
+    c = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    sn = np.sqrt(_dot(s, s))
+    ang = np.arctan2(sn, c)
+    out = log_so3_small(R)
+    # near pi: axis from the symmetric part, sign from the axial part
+    near = c < -0.9
+    if np.any(near):
+        Rn = R[near]
+        B = 0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - np.eye(3) * c[near][..., None, None]
+        B = B / (1.0 - c[near])[..., None, None]  # = n n^T
+        k = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
+        n = np.take_along_axis(B, k[:, None, None], axis=-1)[..., 0]
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        sgn = np.sign(_dot(n, s[near]))
+        sgn[sgn == 0] = 1.0
+        out[near] = (sgn * ang[near])[..., None] * n
+    return out
+
+
+def jl_inverse(psi):
+    """Inverse left Jacobians (..., 3, 3) of SO(3) at rotation vectors psi (..., 3).
+
+    If ``R = exp(skew(psi))`` and the spatial spin of a variation is ``dphi``
+    (``dR = skew(dphi) R``), then ``dpsi = jl_inverse(psi) @ dphi``. Complex-safe.
+    """
+    a2 = _dot(psi, psi)
+    small = np.abs(np.real(a2)) < 1e-2
+    a2s = np.where(small, 1.0, a2)
+    a = np.sqrt(a2s)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        eta_ex = (1.0 - 0.5 * a / np.tan(0.5 * a)) / a2s
+    eta_se = 1.0 / 12.0 + a2 / 720.0 + a2 ** 2 / 30240.0 + a2 ** 3 / 1209600.0
+    eta = np.where(small, eta_se, eta_ex)[..., None, None]
+    P = skew(psi)
+    eye = np.eye(3, dtype=np.result_type(psi, float))
+    return eye - 0.5 * P + eta * (P @ P)
+
+
+# ---------------------------------------------------------------------------
+# element frame
+# ---------------------------------------------------------------------------
+
+
+def element_frame(x):
+    """Corotated element frames (..., 3, 3) of triangles x (..., 3 nodes, 3).
+
+    Columns ``e1, e2, e3``: e1 along side 1-2, e3 the unit normal
+    ``(x2 - x1) x (x3 - x1)``, e2 = e3 x e1. Complex-safe.
+    """
+    d12 = x[..., 1, :] - x[..., 0, :]
+    d13 = x[..., 2, :] - x[..., 0, :]
+    e1 = d12 / np.sqrt(_dot(d12, d12))[..., None]
+    n = _cross(d12, d13)
+    e3 = n / np.sqrt(_dot(n, n))[..., None]
+    e2 = _cross(e3, e1)
+    return np.stack([e1, e2, e3], axis=-1)
+
+
+# ---------------------------------------------------------------------------
+# linear local stiffness: DKT bending + Allman membrane + drilling penalty
+# ---------------------------------------------------------------------------
+
+_EDGES = ((0, 1), (1, 2), (2, 0))            # midside nodes 3, 4, 5
+_GAUSS = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+
+
+def _area_gradients(xy):
+    """Area (E,) and gradients (E, 3 nodes, 2) of the linear shape functions."""
+    x, y = xy[..., 0], xy[..., 1]
+    b = np.stack([y[:, 1] - y[:, 2], y[:, 2] - y[:, 0], y[:, 0] - y[:, 1]], -1)
+    c = np.stack([x[:, 2] - x[:, 1], x[:, 0] - x[:, 2], x[:, 1] - x[:, 0]], -1)
+    two_a = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    grad = np.stack([b, c], -1) / two_a[:, None, None]
+    return 0.5 * two_a, grad
+
+
+def _quadratic_gradients(L, grad):
+    """Gradients (E, 6, 2) of the 6-node quadratic shape functions at area coords L (3,)."""
+    dN_dL = np.zeros((6, 3))
+    for i in range(3):
+        dN_dL[i, i] = 4.0 * L[i] - 1.0
+    for k, (i, j) in enumerate(_EDGES):
+        dN_dL[3 + k, i] = 4.0 * L[j]
+        dN_dL[3 + k, j] = 4.0 * L[i]
+    return np.einsum("ni,eid->end", dN_dL, grad)
+
+
+def dkt_stiffness(xy, D):
+    """DKT bending stiffness (Batoz, Bathe & Ho 1980), (E, 9, 9).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (E, 3, 2)
+        Local in-plane node coordinates, m (counter-clockwise).
+    D : ndarray, shape (3, 3)
+        Bending rigidity matrix, N m: ``E h^3 / (12 (1 - nu^2)) [[1, nu, 0], [nu, 1, 0],
+        [0, 0, (1 - nu) / 2]]``.
+
+    Returns
+    -------
+    ndarray, shape (E, 9, 9)
+        Stiffness for DOFs ``[w, rx, ry]`` per node (m, rad), N/m / N / N m.
+
+    Notes
+    -----
+    The normal rotations ``beta = (beta_x, beta_y) = (ry, -rx)`` are interpolated
+    quadratically; at the midsides the tangential component is ``-dw/ds`` of the
+    cubic Hermite w along the edge and the normal component is linear along the
+    edge (the discrete Kirchhoff constraints). Curvatures ``[bx,x, by,y, bx,y + by,x]``
+    are integrated with the 3-point rule (exact).
+    """
+    E = xy.shape[0]
+    area, grad = _area_gradients(xy)
+    C = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])       # [w, rx, ry] -> beta
+    T = np.zeros((E, 6, 2, 3, 3))                           # beta node, comp, dof node, dof
+    for i in range(3):
+        T[:, i, :, i, :] = C
+    for k, (i, j) in enumerate(_EDGES):
+        d = xy[:, j] - xy[:, i]
+        ell = np.sqrt(np.sum(d * d, -1))
+        s = d / ell[:, None]
+        n = np.stack([s[:, 1], -s[:, 0]], -1)
+        P = (-0.25 * np.einsum("ea,eb->eab", s, s) + 0.5 * np.einsum("ea,eb->eab", n, n))
+        PC = P @ C
+        wcol = 1.5 * s / ell[:, None]                        # coefficient of w_i
+        T[:, 3 + k, :, i, :] += PC
+        T[:, 3 + k, :, j, :] += PC
+        T[:, 3 + k, :, i, 0] += wcol
+        T[:, 3 + k, :, j, 0] -= wcol
+    T = T.reshape(E, 12, 9)
+    K = np.zeros((E, 9, 9))
+    for L in _GAUSS:
+        dN = _quadratic_gradients(L, grad)                  # (E, 6, 2)
+        Bb = np.zeros((E, 3, 6, 2))
+        Bb[:, 0, :, 0] = dN[..., 0]
+        Bb[:, 1, :, 1] = dN[..., 1]
+        Bb[:, 2, :, 0] = dN[..., 1]
+        Bb[:, 2, :, 1] = dN[..., 0]
+        B = Bb.reshape(E, 3, 12) @ T
+        K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
+    return K
+
+
+def allman_stiffness(xy, D, G_h, drilling):
+    """Allman (1984) membrane triangle with vertex (drilling) rotations, (E, 9, 9).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (E, 3, 2)
+        Local in-plane node coordinates, m.
+    D : ndarray, shape (3, 3)
+        Membrane rigidity ``E h / (1 - nu^2) [[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu) / 2]]``, N/m.
+    G_h : float
+        Shear modulus times thickness, N/m.
+    drilling : float
+        Dimensionless factor alpha of the drilling penalty
+        ``alpha G h A (mean(rz) - omega_c)^2 / 2``, omega_c the in-plane rotation
+        ``(v,x - u,y) / 2`` of the Allman field at the centroid.
+
+    Returns
+    -------
+    ndarray, shape (E, 9, 9)
+        Stiffness for DOFs ``[u, v, rz]`` per node.
+
+    Notes
+    -----
+    Quadratic displacements whose midside values are ``(u_i + u_j) / 2 +
+    (rz_j - rz_i) / 8 * (y_j - y_i, x_i - x_j)`` (Allman's edge rule), linear
+    strains integrated exactly (3 points). The penalty removes the zero-energy
+    mode of equal vertex rotations and is exact (zero) for rigid motions and
+    constant strain states, so it does not spoil the patch test.
+    """
+    E = xy.shape[0]
+    area, grad = _area_gradients(xy)
+    T = np.zeros((E, 6, 2, 3, 3))                           # disp node, comp, dof node, dof
+    for i in range(3):
+        T[:, i, 0, i, 0] = 1.0
+        T[:, i, 1, i, 1] = 1.0
+    for k, (i, j) in enumerate(_EDGES):
+        d = xy[:, j] - xy[:, i]
+        nvec = np.stack([d[:, 1], -d[:, 0]], -1) / 8.0
+        for a in (i, j):
+            T[:, 3 + k, 0, a, 0] = 0.5
+            T[:, 3 + k, 1, a, 1] = 0.5
+        T[:, 3 + k, :, j, 2] += nvec
+        T[:, 3 + k, :, i, 2] -= nvec
+    T = T.reshape(E, 12, 9)
+    K = np.zeros((E, 9, 9))
+    for L in _GAUSS:
+        dN = _quadratic_gradients(L, grad)
+        Bu = np.zeros((E, 3, 6, 2))
+        Bu[:, 0, :, 0] = dN[..., 0]
+        Bu[:, 1, :, 1] = dN[..., 1]
+        Bu[:, 2, :, 0] = dN[..., 1]
+        Bu[:, 2, :, 1] = dN[..., 0]
+        B = Bu.reshape(E, 3, 12) @ T
+        K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
+    dN = _quadratic_gradients(np.full(3, 1.0 / 3.0), grad)
+    Wrow = np.zeros((E, 6, 2))
+    Wrow[..., 1] = 0.5 * dN[..., 0]                          # + v,x / 2
+    Wrow[..., 0] = -0.5 * dN[..., 1]                         # - u,y / 2
+    q = -(Wrow.reshape(E, 12)[:, None, :] @ T)[:, 0, :]      # (E, 9)
+    q[:, 2::3] += 1.0 / 3.0
+    K += (drilling * G_h * area)[:, None, None] * np.einsum("ei,ej->eij", q, q)
+    return K
+
+
+def local_stiffness(xy, E_mod, nu, h, drilling):
+    """Local 18 x 18 stiffness (E, 18, 18) of flat triangles, DOFs ``[u, v, w, rx, ry, rz]``.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (E, 3, 2)
+        Local node coordinates, m. E_mod (Pa), nu (-), h (m), drilling (-) as in
+        :func:`allman_stiffness`.
+    """
+    Dm = E_mod * h / (1.0 - nu * nu) * np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0],
+                                                [0.0, 0.0, 0.5 * (1.0 - nu)]])
+    Db = Dm * h * h / 12.0
+    G_h = E_mod * h / (2.0 * (1.0 + nu))
+    Km = allman_stiffness(xy, Dm, G_h, drilling)
+    Kb = dkt_stiffness(xy, Db)
+    E = xy.shape[0]
+    K = np.zeros((E, 3, 6, 3, 6))
+    mi = [0, 1, 5]
+    bi = [2, 3, 4]
+    Km = Km.reshape(E, 3, 3, 3, 3)
+    Kb = Kb.reshape(E, 3, 3, 3, 3)
+    for p, a in enumerate(mi):
+        for q, b in enumerate(mi):
+            K[:, :, a, :, b] = Km[:, :, p, :, q]
+    for p, a in enumerate(bi):
+        for q, b in enumerate(bi):
+            K[:, :, a, :, b] = Kb[:, :, p, :, q]
+    return K.reshape(E, 18, 18)
+
+
+# ---------------------------------------------------------------------------
+# corotational internal force
+# ---------------------------------------------------------------------------
+
+
+def corotational_forces(x, R, X0, R0, K):
+    """EICR internal nodal forces of flat triangles in global axes (complex-safe).
+
+    Parameters
+    ----------
+    x : ndarray, shape (E, P, 3, 3)
+        Current node positions (node, xyz) of each element, m; P is an extra
+        batch axis (complex-step perturbations), may be 1.
+    R : ndarray, shape (E, P, 3, 3, 3)
+        Nodal rotation matrices (node, 3, 3) from the reference to the current
+        configuration.
+    X0 : ndarray, shape (E, 3, 3)
+        Reference node coordinates relative to the element centroid, in the
+        reference element frame, m (z components zero).
+    R0 : ndarray, shape (E, 3, 3)
+        Reference element frames (columns e1, e2, e3).
+    K : ndarray, shape (E, 18, 18)
+        Local linear stiffness (:func:`local_stiffness`).
+
+    Returns
+    -------
+    f : ndarray, shape (E, P, 3, 6)
+        Internal nodal forces (N) and moments (N m) in global axes, the gradient
+        of the strain energy ``U = d^T K d / 2`` with respect to nodal
+        translations and spatial spins; d the local deformational DOFs.
+
+    Notes
+    -----
+    Local deformational displacements ``u = Rr^T (x - c) - X0`` and rotations
+    ``psi = log(Rr^T R R0)``; Rr the corotated frame (:func:`element_frame`),
+    c the centroid. Variations: ``du = Rr^T (dx - dc + skew(x - c) dw)``,
+    ``dpsi = Jl^-1(psi) Rr^T (dtheta - dw)``, dw the frame spin as a function of
+    the nodal translations.
+    """
+    Rr = element_frame(x)                                    # (E,P,3,3)
+    c = x.mean(axis=-2, keepdims=True)
+    r = x - c                                                # (E,P,3,3)
+    RrT = np.swapaxes(Rr, -1, -2)
+    xl = r @ Rr                                              # rows: Rr^T r_a
+    ul = xl - X0[:, None]
+    Rbar = RrT[:, :, None] @ R @ R0[:, None, None]           # (E,P,3,3,3)
+    psi = log_so3_small(Rbar)                                # (E,P,3,3)
+    d = np.concatenate([ul, psi], axis=-1).reshape(x.shape[:2] + (18,))
+    fl = (K[:, None] @ d[..., None])[..., 0].reshape(x.shape[:2] + (3, 6))
+    n_l = fl[..., :3]
+    m_l = fl[..., 3:]
+    Ji = jl_inverse(psi)                                     # (E,P,3,3,3)
+    m_s = (np.swapaxes(Ji, -1, -2) @ m_l[..., None])[..., 0]  # Jl^-T m (local)
+    N = n_l @ RrT                                            # rows: Rr n_a
+    M = m_s @ RrT
+    W = -np.sum(_cross(r, N) + M, axis=-2)                   # (E,P,3) global
+    Wl = (W[..., None, :] @ Rr)[..., 0, :]                   # Rr^T W
+    # frame spin in local axes: dw = [dw/dy, -dw/dx, e2.(dx2 - dx1)/l12]
+    xs, ys = xl[..., 0], xl[..., 1]
+    two_a = (xs[..., 1] - xs[..., 0]) * (ys[..., 2] - ys[..., 0]) \
+        - (xs[..., 2] - xs[..., 0]) * (ys[..., 1] - ys[..., 0])
+    b = np.stack([ys[..., 1] - ys[..., 2], ys[..., 2] - ys[..., 0],
+                  ys[..., 0] - ys[..., 1]], -1) / two_a[..., None]
+    cc = np.stack([xs[..., 2] - xs[..., 1], xs[..., 0] - xs[..., 2],
+                   xs[..., 1] - xs[..., 0]], -1) / two_a[..., None]
+    l12 = xs[..., 1] - xs[..., 0]
+    g = np.stack([-1.0 / l12, 1.0 / l12, np.zeros_like(l12)], -1)
+    zero = np.zeros_like(b)
+    gw = np.stack([zero, g * Wl[..., 2:3],
+                   cc * Wl[..., 0:1] - b * Wl[..., 1:2]], -1)  # (E,P,3,3) local
+    fx = N - N.mean(axis=-2, keepdims=True) + gw @ RrT
+    return np.concatenate([fx, M], axis=-1)
+
+
+def strain_energy(x, R, X0, R0, K):
+    """Strain energy (E, P) of the elements, J (same arguments as :func:`corotational_forces`)."""
+    Rr = element_frame(x)
+    c = x.mean(axis=-2, keepdims=True)
+    ul = (x - c) @ Rr - X0[:, None]
+    RrT = np.swapaxes(Rr, -1, -2)
+    psi = log_so3_small(RrT[:, :, None] @ R @ R0[:, None, None])
+    d = np.concatenate([ul, psi], axis=-1).reshape(x.shape[:2] + (18,))
+    return 0.5 * np.einsum("epi,eij,epj->ep", d, K, d)

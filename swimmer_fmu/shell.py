@@ -1,0 +1,531 @@
+"""Flat 3-node shell triangles for large rotations and small strains.
+
+Element: DKT bending (Batoz, Bathe & Ho 1980) plus the Allman (1984) membrane
+triangle with vertex (drilling) rotations, isotropic linear elastic in the element
+frame, thickness h. Large rotations: element-independent corotational formulation
+(EICR; Rankin & Nour-Omid 1988, Felippa & Haugen 2005): each element carries a
+frame that follows its nodes (e1 along side 1-2, e3 normal); the local
+deformational displacements and rotations measured in that frame are small, and
+the local linear element acts on them. Nodal rotations are rotation matrices
+updated multiplicatively by spatial spins, ``R_new = expm(skew(dtheta)) @ R``
+(:func:`rotation_update`), so any number of full turns is exact.
+
+Internal force and tangent
+    ``f_int`` (6N,) is the exact gradient of the strain energy with respect to the
+    nodal translations and spatial spins, in global axes: node-major
+    ``[fx, fy, fz, mx, my, mz]`` (N, N m). Equilibrium reads ``f_int = f_ext``.
+    ``K = d f_int / d[du, dtheta]`` (6N, 6N), obtained exactly (to round-off) by
+    complex-step differentiation of the vectorized element force with respect
+    to its 18 DOF perturbations (translations and spins
+    ``R -> (I + i eps skew(e_k)) R``). It contains material and geometric
+    stiffness and is not symmetric away from equilibrium (spin parametrization).
+
+Drilling
+    The Allman membrane has one zero-energy mode per element (equal vertex
+    rotations); it is removed by the penalty ``alpha G h A (mean(rz) -
+    omega_c)^2 / 2``, omega_c the element's in-plane rotation at its centroid.
+    Default ``alpha = DEFAULT_DRILLING = 1e-3``: the penalty vanishes for rigid
+    motion and constant strain (patch test intact) and is small enough not to
+    stiffen bending or twisting (results change < 0.1 % for alpha in
+    [1e-4, 1e-2] on the validation cases), large enough to keep a free film's
+    tangent non-singular.
+
+This module imports at most :mod:`swimmer_fmu.mesh` from the package.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import _shell_element as _el
+from .mesh import validate_surface
+
+__all__ = [
+    "DEFAULT_DRILLING",
+    "ShellModel",
+    "solve_static",
+    "StaticResult",
+    "IncrementRecord",
+    "ConvergenceError",
+    "rotation_update",
+    "rotation_vector",
+    "skew",
+]
+
+DEFAULT_DRILLING = 1e-3
+_CHUNK = 1024          # elements per complex-step batch (bounds memory: ~0.1 MB/element)
+
+skew = _el.skew
+
+
+def rotation_update(R, dtheta):
+    """Multiplicative update of rotation matrices by spatial spins.
+
+    Parameters
+    ----------
+    R : array_like, shape (N, 3, 3)
+        Rotation matrices.
+    dtheta : array_like, shape (N, 3)
+        Spatial rotation increments (rad), global axes; any magnitude.
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        ``expm(skew(dtheta)) @ R`` (Rodrigues formula, exact for any angle).
+    """
+    R = np.asarray(R, float)
+    dtheta = np.asarray(dtheta, float)
+    if R.shape[-2:] != (3, 3) or dtheta.shape != R.shape[:-1]:
+        raise ValueError(f"R must have shape (N, 3, 3) and dtheta (N, 3), got {R.shape} "
+                         f"and {dtheta.shape}")
+    return _el.expm_so3(dtheta) @ R
+
+
+def rotation_vector(R):
+    """Rotation vectors (N, 3), rad, of rotation matrices R (N, 3, 3): the log map.
+
+    The angle is returned in [0, pi]; ``rotation_update(I, rotation_vector(R)) == R``.
+    """
+    R = np.asarray(R, float)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"R must have shape (..., 3, 3), got {R.shape}")
+    return _el.log_so3(R)
+
+
+def _positive(name, value, what="a positive finite number"):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
+class ShellModel:
+    """Assembler of the corotational shell internal force and tangent.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (N, 3)
+        Reference (stress-free) node coordinates, m; flat or curved.
+    triangles : array_like of int, shape (E, 3)
+        Node indices of the flat triangles.
+    E : float
+        Young's modulus, Pa (> 0).
+    nu : float
+        Poisson's ratio, in (-1, 0.5).
+    h : float
+        Thickness, m (> 0).
+    drilling : float
+        Drilling penalty factor alpha (> 0), dimensionless; see the module notes.
+
+    Attributes
+    ----------
+    nodes, triangles : ndarray
+        Validated reference mesh.
+    n_nodes, n_elements, n_dofs : int
+    local_stiffness : ndarray, shape (E, 18, 18)
+        Linear element stiffness in the reference element frames.
+    """
+
+    def __init__(self, nodes, triangles, E, nu, h, drilling=DEFAULT_DRILLING):
+        nodes, tri = validate_surface(nodes, triangles)
+        self.E = _positive("E (Young's modulus, Pa)", E)
+        try:
+            nu_f = float(nu)
+        except (TypeError, ValueError):
+            raise ValueError(f"nu (Poisson's ratio) must be a number in (-1, 0.5), "
+                             f"got {nu!r}") from None
+        if not (-1.0 < nu_f < 0.5):
+            raise ValueError(f"nu (Poisson's ratio) must lie in (-1, 0.5), got {nu!r}")
+        self.nu = nu_f
+        self.h = _positive("h (thickness, m)", h)
+        self.drilling = _positive("drilling (penalty factor)", drilling,
+                                  "a positive finite number (typically 1e-4 .. 1e-1)")
+        self.nodes = nodes
+        self.triangles = tri
+        self.n_nodes = nodes.shape[0]
+        self.n_elements = tri.shape[0]
+        self.n_dofs = 6 * self.n_nodes
+        x = nodes[tri]                                       # (E, 3, 3)
+        self._R0 = _el.element_frame(x)
+        self._X0 = (x - x.mean(axis=1, keepdims=True)) @ self._R0
+        self.local_stiffness = _el.local_stiffness(self._X0[..., :2], self.E, self.nu,
+                                                   self.h, self.drilling)
+        span = nodes.max(axis=0) - nodes.min(axis=0)
+        self.length_scale = float(np.sqrt(np.sum(span * span)))
+        # DOF maps and the CSR pattern, computed once
+        self._dofs = (6 * tri[:, :, None] + np.arange(6)).reshape(-1, 18)
+        n = self.n_dofs
+        key = (self._dofs[:, :, None] * n + self._dofs[:, None, :]).ravel()
+        uniq, inv = np.unique(key, return_inverse=True)
+        self._coo_to_csr = inv.ravel()
+        self._indices = (uniq % n).astype(np.int32 if n < 2**31 else np.int64)
+        rows = uniq // n
+        self._indptr = np.searchsorted(rows, np.arange(n + 1)).astype(self._indices.dtype)
+        self._nnz = uniq.size
+
+    def _check_state(self, positions, rotations):
+        x = np.asarray(positions, float)
+        R = np.asarray(rotations, float)
+        N = self.n_nodes
+        if x.shape != (N, 3):
+            raise ValueError(f"positions must have shape ({N}, 3), got {x.shape}")
+        if R.shape != (N, 3, 3):
+            raise ValueError(f"rotations must have shape ({N}, 3, 3), got {R.shape}")
+        return x, R
+
+    def element_forces(self, positions, rotations):
+        """Element internal forces (E, 3, 6) in global axes (N, N m), no assembly."""
+        x, R = self._check_state(positions, rotations)
+        t = self.triangles
+        f = _el.corotational_forces(x[t][:, None], R[t][:, None], self._X0, self._R0,
+                                    self.local_stiffness)
+        return f[:, 0]
+
+    def energy(self, positions, rotations):
+        """Total strain energy, J."""
+        x, R = self._check_state(positions, rotations)
+        t = self.triangles
+        return float(np.sum(_el.strain_energy(x[t][:, None], R[t][:, None], self._X0,
+                                              self._R0, self.local_stiffness)))
+
+    def _element_tangent(self, x, R):
+        """Element forces (E, 18) and tangents (E, 18, 18) by the complex step."""
+        t = self.triangles
+        E = self.n_elements
+        fe = np.empty((E, 18))
+        Ke = np.empty((E, 18, 18))
+        eps_x = 1e-20 * self.length_scale
+        eps_r = 1e-20
+        gens = _el.skew(np.eye(3))                           # (3, 3, 3)
+        for s in range(0, E, _CHUNK):
+            sl = slice(s, min(s + _CHUNK, E))
+            xe = x[t[sl]]                                    # (e, 3, 3)
+            Re = R[t[sl]]                                    # (e, 3, 3, 3)
+            ne = xe.shape[0]
+            xc = np.repeat(xe[:, None].astype(complex), 18, axis=1)   # (e, 18, 3, 3)
+            Rc = np.repeat(Re[:, None].astype(complex), 18, axis=1)   # (e, 18, 3, 3, 3)
+            for a in range(3):
+                for j in range(3):
+                    xc[:, 6 * a + j, a, j] += 1j * eps_x
+                    Rc[:, 6 * a + 3 + j, a] += 1j * eps_r * (gens[j] @ Re[:, a])
+            f = _el.corotational_forces(xc, Rc, self._X0[sl], self._R0[sl],
+                                        self.local_stiffness[sl]).reshape(ne, 18, 18)
+            fe[sl] = f[:, 0].real
+            scale = np.tile(np.r_[eps_x, eps_x, eps_x, eps_r, eps_r, eps_r], 3)
+            Ke[sl] = np.swapaxes(f.imag, 1, 2) / scale
+        return fe, Ke
+
+    def forces(self, positions, rotations, tangent=True):
+        """Assembled internal force and (optionally) consistent tangent.
+
+        Parameters
+        ----------
+        positions : array_like, shape (N, 3)
+            Current node positions, m.
+        rotations : array_like, shape (N, 3, 3)
+            Current nodal rotation matrices (reference -> current).
+        tangent : bool
+            Also return the tangent stiffness.
+
+        Returns
+        -------
+        f_int : ndarray, shape (6N,)
+            Internal nodal forces (N) and moments (N m), global axes, node-major
+            ``[fx, fy, fz, mx, my, mz]``; equilibrium is ``f_int = f_ext``.
+        K : scipy.sparse.csr_matrix, shape (6N, 6N), or None
+            ``d f_int / d[du, dtheta]`` for translation increments du (m) and
+            spatial spins dtheta (rad), ``R_new = expm(skew(dtheta)) @ R``. Not
+            symmetric in general. None if ``tangent=False``.
+        """
+        f, K, _ = self._assemble(positions, rotations, tangent)
+        return f, K
+
+    def _assemble(self, positions, rotations, tangent):
+        """``(f_int, K or None, |f|)``; |f| assembles the element force magnitudes
+        (the scale of the round-off in f_int)."""
+        x, R = self._check_state(positions, rotations)
+        if tangent:
+            fe, Ke = self._element_tangent(x, R)
+        else:
+            fe = self.element_forces(x, R).reshape(-1, 18)
+        dofs = self._dofs.ravel()
+        f = np.bincount(dofs, fe.ravel(), self.n_dofs)
+        fabs = np.bincount(dofs, np.abs(fe).ravel(), self.n_dofs)
+        if not tangent:
+            return f, None, fabs
+        data = np.bincount(self._coo_to_csr, Ke.ravel(), self._nnz)
+        K = sp.csr_matrix((data, self._indices, self._indptr),
+                          shape=(self.n_dofs, self.n_dofs))
+        return f, K, fabs
+
+    def solve_linear(self, fixed, loads):
+        """Geometrically linear solution ``K0 d = f`` about the reference state.
+
+        Parameters
+        ----------
+        fixed : array_like of bool, shape (N, 6)
+            True = DOF held at zero. Must remove the six rigid modes.
+        loads : array_like, shape (N, 6)
+            Nodal forces (N) and moments (N m), global axes.
+
+        Returns
+        -------
+        ndarray, shape (N, 6)
+            Displacements (m) and rotations (rad), global axes.
+        """
+        fixed, loads = _check_fixed_loads(self, fixed, loads)
+        _check_supports(self, fixed)
+        eye = np.broadcast_to(np.eye(3), (self.n_nodes, 3, 3))
+        _, K = self.forces(self.nodes, eye)
+        free = np.flatnonzero(~fixed.ravel())
+        d = np.zeros(self.n_dofs)
+        d[free] = spla.spsolve(K[free][:, free].tocsc(), loads.ravel()[free])
+        return d.reshape(-1, 6)
+
+    def rigid_modes(self):
+        """Rigid-body modes (6N, 6) of the reference mesh: three unit translations, then
+        rotations about the centroid by 1 / Lc rad (Lc = ``length_scale``)."""
+        N = self.n_nodes
+        Lc = self.length_scale
+        r = (self.nodes - self.nodes.mean(axis=0)) / Lc
+        Phi = np.zeros((N, 6, 6))
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            Phi[:, k, k] = 1.0
+            Phi[:, :3, 3 + k] = np.cross(e, r)
+            Phi[:, 3 + k, 3 + k] = 1.0 / Lc
+        return Phi.reshape(6 * N, 6)
+
+
+@dataclass
+class IncrementRecord:
+    """One converged load increment of :func:`solve_static`.
+
+    Attributes
+    ----------
+    load_factor : float
+        Load factor reached, in (0, 1].
+    positions : ndarray, shape (N, 3)
+        Node positions at that load, m.
+    rotations : ndarray, shape (N, 3, 3)
+    residual_norms : list of float
+        Free-DOF residual norm (N, mixed with N m / length scale) at each Newton
+        iterate of the increment, the last one converged.
+    increment_norms : list of float
+        Size ``sqrt(||du||^2 / Lc^2 + ||dtheta||^2)`` of each Newton correction.
+    """
+
+    load_factor: float
+    positions: np.ndarray
+    rotations: np.ndarray
+    residual_norms: list = field(default_factory=list)
+    increment_norms: list = field(default_factory=list)
+
+
+@dataclass
+class StaticResult:
+    """Result of :func:`solve_static`.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (N, 3)
+        Deformed node positions, m.
+    rotations : ndarray, shape (N, 3, 3)
+        Nodal rotation matrices.
+    history : list of IncrementRecord
+        One entry per converged increment (including cut increments).
+    load_factor : float
+        Load factor of this state (1.0 when complete).
+    displacements : ndarray, shape (N, 3)
+        ``positions - nodes``, m.
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    history: list
+    load_factor: float
+    displacements: np.ndarray
+
+
+class ConvergenceError(RuntimeError):
+    """Newton failed after the allowed increment cuts.
+
+    Attributes
+    ----------
+    result : StaticResult
+        The last converged state (load factor < 1) and its history.
+    """
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+def _check_fixed_loads(model, fixed, loads):
+    N = model.n_nodes
+    fixed = np.asarray(fixed)
+    if fixed.shape != (N, 6):
+        raise ValueError(f"fixed must have shape ({N}, 6), got {fixed.shape}")
+    if fixed.dtype != bool:
+        raise ValueError(f"fixed must be a boolean array, got dtype {fixed.dtype}")
+    loads = np.asarray(loads, float)
+    if loads.shape != (N, 6):
+        raise ValueError(f"loads must have shape ({N}, 6), got {loads.shape}")
+    if not np.isfinite(loads).all():
+        raise ValueError("loads must be finite")
+    on_fixed = fixed & (loads != 0.0)
+    if on_fixed.any():
+        i, j = np.argwhere(on_fixed)[0]
+        raise ValueError(f"load {loads[i, j]!r} on fixed DOF {j} of node {i}: loads must be "
+                         "zero on fixed DOFs")
+    return fixed, loads
+
+
+def _check_supports(model, fixed):
+    Phi = model.rigid_modes()[fixed.ravel()]
+    rank = 0 if Phi.size == 0 else np.linalg.matrix_rank(Phi, tol=1e-8 * max(1.0, np.abs(Phi).max()))
+    if rank < 6:
+        raise ValueError(f"fixed DOFs leave {6 - rank} rigid-body mode(s) free: the structure "
+                         "must be supported against all 6 rigid motions (fix at least the "
+                         "translations and rotations of one node, or equivalent)")
+
+
+def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
+                 drilling=DEFAULT_DRILLING, tol=1e-8, increment_tol=1e-8, max_iter=25,
+                 max_cuts=8):
+    """Static equilibrium under dead nodal loads, Newton with load incrementation.
+
+    Parameters
+    ----------
+    nodes : array_like, shape (N, 3)
+        Reference (stress-free) node coordinates, m; any flat or curved geometry.
+    triangles : array_like of int, shape (E, 3)
+    E, nu, h : float
+        Young's modulus (Pa, > 0), Poisson's ratio (in (-1, 0.5)), thickness (m, > 0).
+    fixed : array_like of bool, shape (N, 6)
+        True = DOF held at zero displacement / rotation. Must remove all six
+        rigid-body modes.
+    loads : array_like, shape (N, 6)
+        Dead nodal forces (N) and moments (N m) in global axes, applied
+        proportionally; zero on fixed DOFs.
+    n_steps : int
+        Number of equal load increments (>= 1). An increment whose Newton
+        iteration fails is halved, up to ``max_cuts`` times in a row.
+    drilling : float
+        Drilling penalty factor (see :mod:`swimmer_fmu.shell`).
+    tol : float
+        Residual criterion: ``||r_free|| <= tol * ||lambda loads||``.
+    increment_tol : float
+        Increment criterion on the last Newton correction:
+        ``sqrt(||du||^2 / Lc^2 + ||dtheta||^2) <= increment_tol``, Lc the mesh size.
+    max_iter : int
+        Newton iterations per increment before it counts as failed.
+    max_cuts : int
+        Consecutive halvings allowed before :class:`ConvergenceError`.
+
+    Returns
+    -------
+    StaticResult
+
+    Raises
+    ------
+    ValueError
+        Bad material or geometry, mismatched shapes, loads on fixed DOFs,
+        insufficient supports.
+    ConvergenceError
+        Newton failed after ``max_cuts`` cuts; ``.result`` holds the last
+        converged state.
+    """
+    model = ShellModel(nodes, triangles, E, nu, h, drilling=drilling)
+    fixed, loads = _check_fixed_loads(model, fixed, loads)
+    N = model.n_nodes
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+        raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+    tol = _positive("tol", tol)
+    increment_tol = _positive("increment_tol", increment_tol)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if isinstance(max_cuts, bool) or not isinstance(max_cuts, (int, np.integer)) or max_cuts < 0:
+        raise ValueError(f"max_cuts must be an integer >= 0, got {max_cuts!r}")
+    _check_supports(model, fixed)
+
+    free = np.flatnonzero(~fixed.ravel())
+    F = loads.ravel()
+    Lc = model.length_scale
+    # residual weights: moments divided by the length scale so both parts are forces
+    wres = np.tile(np.r_[1.0, 1.0, 1.0, 1.0 / Lc, 1.0 / Lc, 1.0 / Lc], N)[free]
+    x = model.nodes.copy()
+    R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
+    lam = 0.0
+    history = []
+    nominal = 1.0 / n_steps
+    dlam = nominal
+    cuts = 0
+
+    def state(lmb):
+        return StaticResult(x.copy(), R.copy(), list(history), lmb, x - model.nodes)
+
+    while lam < 1.0 - 1e-12:
+        target = min(1.0, lam + dlam)
+        k = round(target / nominal)
+        if abs(target - k * nominal) < 1e-9 * nominal:
+            target = min(1.0, k * nominal)       # keep nominal load levels exact
+        xt, Rt = x.copy(), R.copy()
+        fref = np.linalg.norm(target * F[free] * wres)
+        norms = []
+        incs = []
+        ok = False
+        dn = np.inf
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", spla.MatrixRankWarning)
+            for it in range(max_iter + 1):
+                fint, K, fabs = model._assemble(xt, Rt, True)
+                r = (target * F - fint)[free]
+                rn = float(np.linalg.norm(r * wres))
+                norms.append(rn)
+                # round-off level of the residual: element forces cancel at the nodes
+                floor = 1e3 * np.finfo(float).eps * float(np.linalg.norm(fabs[free] * wres))
+                if not np.isfinite(rn) or rn > 1e8 * max(fref, floor, 1e-300):
+                    break
+                if rn <= max(tol * fref, floor) and (dn <= increment_tol or rn == 0.0):
+                    ok = True
+                    break
+                if it == max_iter:
+                    break
+                try:
+                    d = spla.spsolve(K[free][:, free].tocsc(), r)
+                except (spla.MatrixRankWarning, RuntimeError):
+                    break
+                if not np.isfinite(d).all():
+                    break
+                full = np.zeros(6 * N)
+                full[free] = d
+                full = full.reshape(N, 6)
+                xt = xt + full[:, :3]
+                Rt = rotation_update(Rt, full[:, 3:])
+                dn = float(np.sqrt(np.sum(full[:, :3] ** 2) / Lc**2 + np.sum(full[:, 3:] ** 2)))
+                incs.append(dn)
+        if ok:
+            x, R, lam = xt, Rt, target
+            history.append(IncrementRecord(lam, x.copy(), R.copy(), norms, incs))
+            cuts = 0
+            dlam = min(nominal, 2.0 * dlam)
+        else:
+            cuts += 1
+            if cuts > max_cuts:
+                raise ConvergenceError(
+                    f"Newton did not converge from load factor {lam:.6g} to {target:.6g} "
+                    f"after {max_cuts} increment cuts (last residual norms "
+                    f"{[float(f'{v:.3g}') for v in norms[-4:]]})", state(lam))
+            dlam = 0.5 * dlam
+    return state(lam)
