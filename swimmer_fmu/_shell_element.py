@@ -132,6 +132,23 @@ def jl_inverse(psi):
     return eye - 0.5 * P + eta * (P @ P)
 
 
+def jl_inverse_transpose_apply(psi, m):
+    """``jl_inverse(psi).T @ m`` (..., 3) without forming matrices (complex-safe).
+
+    ``Jl^-T = I + skew(psi) / 2 + eta skew(psi)^2``.
+    """
+    a2 = _dot(psi, psi)
+    small = np.abs(np.real(a2)) < 1e-2
+    a2s = np.where(small, 1.0, a2)
+    a = np.sqrt(a2s)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        eta_ex = (1.0 - 0.5 * a / np.tan(0.5 * a)) / a2s
+    eta_se = 1.0 / 12.0 + a2 / 720.0 + a2 ** 2 / 30240.0 + a2 ** 3 / 1209600.0
+    eta = np.where(small, eta_se, eta_ex)[..., None]
+    pm = _cross(psi, m)
+    return m + 0.5 * pm + eta * _cross(psi, pm)
+
+
 # ---------------------------------------------------------------------------
 # element frame
 # ---------------------------------------------------------------------------
@@ -336,7 +353,7 @@ def local_stiffness(xy, E_mod, nu, h, drilling):
 # ---------------------------------------------------------------------------
 
 
-def corotational_forces(x, R, X0, R0, K):
+def corotational_forces(x, Q, X0, K):
     """EICR internal nodal forces of flat triangles in global axes (complex-safe).
 
     Parameters
@@ -344,14 +361,13 @@ def corotational_forces(x, R, X0, R0, K):
     x : ndarray, shape (E, P, 3, 3)
         Current node positions (node, xyz) of each element, m; P is an extra
         batch axis (complex-step perturbations), may be 1.
-    R : ndarray, shape (E, P, 3, 3, 3)
-        Nodal rotation matrices (node, 3, 3) from the reference to the current
-        configuration.
+    Q : ndarray, shape (E, P, 3, 3, 3)
+        Nodal triads ``R_a @ R0`` (node, 3, 3): the nodal rotation matrices R_a
+        (reference -> current) times the reference element frame R0 (columns
+        e1, e2, e3).
     X0 : ndarray, shape (E, 3, 3)
         Reference node coordinates relative to the element centroid, in the
         reference element frame, m (z components zero).
-    R0 : ndarray, shape (E, 3, 3)
-        Reference element frames (columns e1, e2, e3).
     K : ndarray, shape (E, 18, 18)
         Local linear stiffness (:func:`local_stiffness`).
 
@@ -376,14 +392,17 @@ def corotational_forces(x, R, X0, R0, K):
     RrT = np.swapaxes(Rr, -1, -2)
     xl = r @ Rr                                              # rows: Rr^T r_a
     ul = xl - X0[:, None]
-    Rbar = RrT[:, :, None] @ R @ R0[:, None, None]           # (E,P,3,3,3)
-    psi = log_so3_small(Rbar)                                # (E,P,3,3)
+    psi = log_so3_small(RrT[:, :, None] @ Q)                 # (E,P,3,3)
     d = np.concatenate([ul, psi], axis=-1).reshape(x.shape[:2] + (18,))
-    fl = (K[:, None] @ d[..., None])[..., 0].reshape(x.shape[:2] + (3, 6))
+    KT = np.swapaxes(K, 1, 2)
+    if np.iscomplexobj(d):
+        fl = d.real @ KT + 1j * (d.imag @ KT)
+    else:
+        fl = d @ KT
+    fl = fl.reshape(x.shape[:2] + (3, 6))
     n_l = fl[..., :3]
     m_l = fl[..., 3:]
-    Ji = jl_inverse(psi)                                     # (E,P,3,3,3)
-    m_s = (np.swapaxes(Ji, -1, -2) @ m_l[..., None])[..., 0]  # Jl^-T m (local)
+    m_s = jl_inverse_transpose_apply(psi, m_l)                # Jl^-T m (local)
     N = n_l @ RrT                                            # rows: Rr n_a
     M = m_s @ RrT
     W = -np.sum(_cross(r, N) + M, axis=-2)                   # (E,P,3) global
@@ -405,12 +424,12 @@ def corotational_forces(x, R, X0, R0, K):
     return np.concatenate([fx, M], axis=-1)
 
 
-def strain_energy(x, R, X0, R0, K):
+def strain_energy(x, Q, X0, K):
     """Strain energy (E, P) of the elements, J (same arguments as :func:`corotational_forces`)."""
     Rr = element_frame(x)
     c = x.mean(axis=-2, keepdims=True)
     ul = (x - c) @ Rr - X0[:, None]
     RrT = np.swapaxes(Rr, -1, -2)
-    psi = log_so3_small(RrT[:, :, None] @ R @ R0[:, None, None])
+    psi = log_so3_small(RrT[:, :, None] @ Q)
     d = np.concatenate([ul, psi], axis=-1).reshape(x.shape[:2] + (18,))
     return 0.5 * np.einsum("epi,eij,epj->ep", d, K, d)

@@ -163,6 +163,24 @@ def test_rigid_motion_ten_full_turns_gives_zero_force():
     assert np.abs(K @ model.rigid_modes()).max() < 1e-9 * np.abs(K).max()
 
 
+@pytest.mark.parametrize("curved", [False, True])
+def test_free_film_has_exactly_six_zero_energy_modes(curved):
+    """Unsupported film: the reference tangent is symmetric with exactly the 6 rigid modes
+    as null space (the drilling penalty removes Allman's spurious modes)."""
+    m = film_mesh(5.0, 1.0, 5, 2)
+    X = m.nodes.copy()
+    if curved:
+        X[:, 2] = 0.2 * np.sin(X[:, 0]) * X[:, 1]
+    model = ShellModel(X, m.triangles, 1e3, 0.3, 0.05)
+    _, K = model.forces(X, np.broadcast_to(np.eye(3), (model.n_nodes, 3, 3)))
+    K = K.toarray()
+    assert np.abs(K - K.T).max() < 1e-12 * np.abs(K).max()
+    ev = np.linalg.eigvalsh(K) / np.abs(K).max()
+    assert np.all(np.abs(ev[:6]) < 1e-12)
+    assert ev[6] > 1e-7
+    assert np.abs(K @ model.rigid_modes()).max() < 1e-10 * np.abs(K).max()
+
+
 # --------------------------------------------------------------------------- patch tests
 
 def test_membrane_patch_test_irregular_mesh():
