@@ -1,0 +1,696 @@
+"""The command line: ``python -m swimmer_fmu {simulate,resistance,info} ...``.
+
+Subcommands
+-----------
+``simulate``
+    Build :class:`~swimmer_fmu.params.SwimmerParameters` (from physical values or
+    from the dimensionless groups Fn and Mn), optionally twist the film in a
+    static field, rotate the field for some periods, write the time series to a
+    CSV file (and a summary figure), print a summary. A solver failure keeps
+    what was computed: the partial time series is written and the exit code is 1.
+``resistance``
+    The 6 x 6 rigid-body resistance matrix of the flat film about its centroid
+    (Stokes single layer), as a labelled table with units, the drags on their
+    own and normalized.
+``info``
+    The parameter summary and the dimensionless groups, without running.
+
+Exit codes: 0 success, 1 solver failure (partial results written), 2 usage
+error (bad option or value; the message names it), 130 interrupted (partial
+results written).
+
+Only the public API is called (``SwimmerParameters``, ``Swimmer``,
+``film_mesh``, ``resistance_matrix``); no physics lives here. The heavy modules
+(numpy, the solver, matplotlib) are imported when a subcommand needs them, so
+``--help`` and ``info`` stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import re
+import sys
+import time
+import warnings
+
+from . import __version__
+from .params import DESIGNS, MESH_GRADINGS, SwimmerParameters
+
+__all__ = ["main", "build_parser", "Progress"]
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SwimmerParameters)}
+
+# option, field, unit, description
+_PHYSICAL = [
+    ("--length", "length", "m", "film length L (along x)"),
+    ("--width", "width", "m", "film width W (along y)"),
+    ("--thickness", "thickness", "m", "film thickness h"),
+    ("--youngs-modulus", "youngs_modulus", "Pa", "Young's modulus E"),
+    ("--poisson-ratio", "poisson_ratio", "-", "Poisson ratio nu, in (-1, 0.5)"),
+    ("--viscosity", "viscosity", "Pa s", "fluid dynamic viscosity mu"),
+    ("--magnetization", "magnetization", "A/m",
+     "remanent magnetization M of the magnetic part(s)"),
+    ("--field", "field", "T", "field magnitude B"),
+    ("--frequency", "frequency", "Hz", "field rotation frequency f (omega = 2 pi f)"),
+    ("--magnetic-fraction", "magnetic_fraction", "-",
+     "L0/L, length fraction of one magnetic part ((0, 1] unidirectional, "
+     "(0, 0.5] bidirectional)"),
+]
+_NUMERICAL = [
+    ("--phi0", "phi0", "rad", float,
+     "initial field angle: B(0) = B (0, cos phi0, sin phi0); sets the handedness "
+     "of the bidirectional twist"),
+    ("--imperfection", "imperfection", "-", float,
+     "initial stress-free twist of the flat film, as a fraction of pi, in [0, 0.1)"),
+    ("--nx", "nx", "cells", int, "mesh cells along the length"),
+    ("--ny", "ny", "cells", int, "mesh cells across the width"),
+    ("--steps-per-period", "steps_per_period", "steps", int,
+     "time steps per field period (>= 4; >= 32 for production)"),
+    ("--newton-tol", "newton_tol", "-", float,
+     "relative residual tolerance of the Newton iterations, in (0, 1e-2]"),
+    ("--max-newton-iterations", "max_newton_iterations", "iterations", int,
+     "Newton iterations per step before the step is halved"),
+    ("--max-step-cuts", "max_step_cuts", "halvings", int,
+     "successive step halvings before the solver gives up"),
+]
+_OPTION_OF = {f: opt for opt, f, *_ in _PHYSICAL + _NUMERICAL}
+_OPTION_OF.update(design="--design", mesh_grading="--grading",
+                  fluid_number="--fluid-number", magnetic_number="--magnetic-number")
+
+# resistance defaults: the paper's film in water on the 20 x 4 cosine mesh
+_RES_DEFAULTS = {"length": 100e-6, "width": 20e-6, "viscosity": 1e-3,
+                 "nx": 20, "ny": 4, "grading": "cosine"}
+
+
+def _fmt_default(value):
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+# ---------------------------------------------------------------------- parser
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that also takes negative numbers in exponent form as values
+    (``--phi0 -1e-3``); plain argparse reads those as unknown options."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    def __init__(self, prog):
+        super().__init__(prog, max_help_position=34, width=100)
+
+
+def _add_parameter_options(p):
+    """Options that define SwimmerParameters (shared by simulate and info)."""
+    g = p.add_argument_group(
+        "design", "Magnetic layout (DESIGN section 1).")
+    g.add_argument("--design", choices=DESIGNS, default=_DEFAULTS["design"],
+                   help="one magnetic end (+y), or two ends magnetized +y and -y "
+                        f"(default {_DEFAULTS['design']})")
+    g = p.add_argument_group(
+        "dimensionless input",
+        "Give both --fluid-number and --magnetic-number to set the groups directly: the\n"
+        "frequency and the magnetization are then solved for (so --frequency and\n"
+        "--magnetization are not allowed); geometry, material, viscosity and field keep\n"
+        "their defaults or the physical values given.")
+    g.add_argument("--fluid-number", type=float, metavar="FN",
+                   help="fluid number Fn = 12 mu omega W L^2 / (G h^3) (-, >= 0; default: "
+                        "from the physical values, "
+                        f"{SwimmerParameters().fluid_number:.6g} for the defaults)")
+    g.add_argument("--magnetic-number", type=float, metavar="MN",
+                   help="magnetic number Mn = 12 M B W L0 / (G h^2) (-, >= 0; default: from "
+                        f"the physical values, {SwimmerParameters().magnetic_number:.6g} for "
+                        "the defaults)")
+    g = p.add_argument_group("physical input", "SI units.")
+    for opt, field, unit, text in _PHYSICAL:
+        g.add_argument(opt, type=float, metavar="VALUE", dest=field,
+                       help=f"{text} ({unit}, default {_fmt_default(_DEFAULTS[field])})")
+    g = p.add_argument_group("numerical settings")
+    for opt, field, unit, typ, text in _NUMERICAL:
+        g.add_argument(opt, type=typ, metavar="N" if typ is int else "VALUE", dest=field,
+                       help=f"{text} ({unit}, default {_fmt_default(_DEFAULTS[field])})")
+    g.add_argument("--grading", choices=MESH_GRADINGS, dest="mesh_grading",
+                   help="mesh spacing along x and y; cosine refines toward the edges "
+                        f"(default {_DEFAULTS['mesh_grading']})")
+
+
+def build_parser():
+    """The argparse parser of ``python -m swimmer_fmu`` (subparsers in ``parser.subcommands``)."""
+    parser = _Parser(
+        prog="python -m swimmer_fmu", formatter_class=_HelpFormatter,
+        description="Chirality-induced swimming of a partially magnetic flexible film "
+                    "in Stokes flow.",
+        epilog="Run 'python -m swimmer_fmu COMMAND --help' for the options of a command.\n"
+               "Exit codes: 0 ok, 1 solver failure (partial results written), "
+               "2 usage error, 130 interrupted.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    parser.subcommands = {}
+
+    p = sub.add_parser(
+        "simulate", formatter_class=_HelpFormatter,
+        help="run the coupled film-fluid simulation, write a CSV (and a plot)",
+        description=(
+            "Run the swimmer: optionally twist the film in a static field (held at phi0)\n"
+            "for --twist-periods field periods, then rotate the field for --cycles periods.\n"
+            "Writes one CSV row per time step from t = 0 (twisting stage included), columns\n"
+            "t_s, x_m, y_m, z_m (centroid), vx_m_s, vy_m_s, vz_m_s, Bx_T, By_T, Bz_T,\n"
+            "theta_max_rad, phase_lag_rad; prints a summary. If the solver fails, the rows\n"
+            "computed so far are written and the exit code is 1."),
+        epilog="examples:\n"
+               "  python -m swimmer_fmu simulate --design bidirectional --out run.csv "
+               "--plot run.png\n"
+               "  python -m swimmer_fmu simulate --design unidirectional --fluid-number 2 "
+               "--magnetic-number 20 --magnetic-fraction 0.2 --cycles 6")
+    _add_parameter_options(p)
+    g = p.add_argument_group("run")
+    g.add_argument("--twist-periods", type=float, metavar="N",
+                   help="field periods of static field (direction 0, at phi0) before the "
+                        "field rotates, so that the film twists (periods, >= 0; default 2 "
+                        "for bidirectional, 0 for unidirectional)")
+    g.add_argument("--cycles", type=int, default=4, metavar="N",
+                   help="rotating field periods (periods, >= 1; default 4)")
+    g.add_argument("--direction", type=int, choices=(-1, 1), default=1,
+                   help="rotation direction of the field about +x (-, default 1)")
+    g = p.add_argument_group("output")
+    g.add_argument("--out", default="run.csv", metavar="CSV",
+                   help="time-series CSV file, SI units (path, default run.csv)")
+    g.add_argument("--plot", metavar="PNG",
+                   help="also write a 2 x 2 summary figure; format from the suffix "
+                        "(path, default: no figure)")
+    g.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (default: a progress bar on a terminal, "
+                        "occasional lines otherwise)")
+    p.set_defaults(handler=_cmd_simulate)
+    parser.subcommands["simulate"] = p
+
+    p = sub.add_parser(
+        "resistance", formatter_class=_HelpFormatter,
+        help="6 x 6 rigid-body resistance matrix of the flat film",
+        description=(
+            "Rigid-body resistance matrix R of the flat film [0, L] x [-W/2, W/2] (z = 0)\n"
+            "from the Stokes single-layer boundary integral, about the area centroid:\n"
+            "[F; T] exerted on the fluid = R [U; Omega] for the rigid motion\n"
+            "u(x) = U + Omega x (x - center). Prints the labelled matrix with units, the\n"
+            "translational drags, the long-axis rotational drag zeta = R[3,3] and the\n"
+            "other rotational drags, raw and normalized by the viscosity and the size."),
+        epilog="example:\n  python -m swimmer_fmu resistance --nx 40 --ny 8")
+    d = _RES_DEFAULTS
+    p.add_argument("--length", type=float, default=d["length"], metavar="VALUE",
+                   help=f"film length L along x (m, default {d['length']:g})")
+    p.add_argument("--width", type=float, default=d["width"], metavar="VALUE",
+                   help=f"film width W along y (m, default {d['width']:g})")
+    p.add_argument("--viscosity", type=float, default=d["viscosity"], metavar="VALUE",
+                   help=f"fluid dynamic viscosity mu (Pa s, default {d['viscosity']:g})")
+    p.add_argument("--nx", type=int, default=d["nx"], metavar="N",
+                   help=f"mesh cells along the length (cells, >= 1; default {d['nx']})")
+    p.add_argument("--ny", type=int, default=d["ny"], metavar="N",
+                   help=f"mesh cells across the width (cells, >= 1; default {d['ny']})")
+    p.add_argument("--grading", choices=MESH_GRADINGS, default=d["grading"],
+                   help="mesh spacing; cosine refines toward the edges, where the "
+                        f"traction is singular (default {d['grading']})")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as JSON (SI units) instead of tables "
+                        "(default: tables)")
+    p.set_defaults(handler=_cmd_resistance)
+    parser.subcommands["resistance"] = p
+
+    p = sub.add_parser(
+        "info", formatter_class=_HelpFormatter,
+        help="print the parameters and dimensionless groups, without running",
+        description="Print the parameter summary, the dimensionless groups (Fn, Mn, M*, ...)\n"
+                    "and the derived time and mesh sizes for the given options; nothing "
+                    "is run.\nTakes the same parameter options as 'simulate'.")
+    _add_parameter_options(p)
+    p.add_argument("--json", action="store_true",
+                   help="print the parameters and groups as JSON (default: tables)")
+    p.set_defaults(handler=_cmd_info)
+    parser.subcommands["info"] = p
+    return parser
+
+
+# ------------------------------------------------------------------ parameters
+
+def _parameter_error(parser, exc):
+    """Report a ValueError/TypeError of SwimmerParameters as an argparse error."""
+    msg = str(exc)
+    field = msg.split(" ", 1)[0]
+    opt = _OPTION_OF.get(field)
+    parser.error(f"argument {opt}: {msg}" if opt else f"invalid parameters: {msg}")
+
+
+def _build_params(args, parser):
+    """SwimmerParameters from the parsed options (parser.error on a bad combination)."""
+    given = {f: getattr(args, f) for _, f, *_ in _PHYSICAL + _NUMERICAL
+             if getattr(args, f) is not None}
+    if args.mesh_grading is not None:
+        given["mesh_grading"] = args.mesh_grading
+    fn, mn = args.fluid_number, args.magnetic_number
+    try:
+        if fn is None and mn is None:
+            return SwimmerParameters(design=args.design, **given)
+        clash = [_OPTION_OF[f] + " " + _fmt_default(given[f])
+                 for f in ("frequency", "magnetization") if f in given]
+        dimless = " ".join(f"{o} {_fmt_default(v)}" for o, v in
+                           (("--fluid-number", fn), ("--magnetic-number", mn)) if v is not None)
+        if clash:
+            parser.error(f"{dimless} fixes the frequency and the magnetization: do not also "
+                         f"pass {' and '.join(clash)} (give either the dimensionless groups "
+                         "or the physical values)")
+        if fn is None or mn is None:
+            missing = "--fluid-number" if fn is None else "--magnetic-number"
+            parser.error(f"dimensionless input needs both --fluid-number and "
+                         f"--magnetic-number: got {dimless} but no {missing}")
+        fraction = given.pop("magnetic_fraction", _DEFAULTS["magnetic_fraction"])
+        return SwimmerParameters.from_dimensionless(fn, mn, fraction, design=args.design,
+                                                    **given)
+    except (ValueError, TypeError) as exc:
+        _parameter_error(parser, exc)
+
+
+def _groups_text(p):
+    g = p.dimensionless_groups()
+    rows = [("fluid number Fn", g["fluid_number"]),
+            ("magnetic number Mn", g["magnetic_number"]),
+            ("responsiveness M* = Mn/Fn", g["responsiveness"]),
+            ("magnetic fraction L0/L", g["magnetic_fraction"]),
+            ("aspect ratio L/W", g["length_to_width"]),
+            ("slenderness W/h", g["width_to_thickness"]),
+            ("Poisson ratio nu", g["poisson_ratio"])]
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(["Dimensionless groups"] + [f"  {k:<{w}}  {v:.6g}" for k, v in rows])
+
+
+# ------------------------------------------------------------------------ info
+
+def _cmd_info(args, parser):
+    p = _build_params(args, parser)
+    n_nodes = (p.nx + 1) * (p.ny + 1)
+    derived = {
+        "period_s": p.period,
+        "time_step_s": p.time_step,
+        "speed_scale_m_s": p.speed_scale,
+        "magnetic_parts_m": [[a, b, s] for a, b, s in p.magnetic_intervals],
+        "nodes": n_nodes,
+        "triangles": 2 * p.nx * p.ny,
+        "structural_dofs": 6 * n_nodes,
+        "fluid_unknowns": 3 * n_nodes,
+    }
+    if args.json:
+        groups = p.dimensionless_groups()
+        print(json.dumps({"parameters": p.to_dict(), "groups": groups, "derived": derived},
+                         indent=2, default=float))
+        return 0
+    print(p)
+    print()
+    print(_groups_text(p))
+    print()
+    parts = ", ".join(f"[{a:.4g}, {b:.4g}] m ({'+' if s > 0 else '-'}y)"
+                      for a, b, s in p.magnetic_intervals)
+    rows = [("field period", f"{p.period:.6g} s"),
+            ("time step", f"{p.time_step:.6g} s ({p.steps_per_period} per period)"),
+            ("magnetic parts", parts),
+            ("mesh", f"{n_nodes} nodes, {2 * p.nx * p.ny} triangles, "
+                     f"{6 * n_nodes} structural DOFs, {3 * n_nodes} fluid unknowns")]
+    w = max(len(k) for k, _ in rows)
+    print("\n".join(["Derived"] + [f"  {k:<{w}}  {v}" for k, v in rows]))
+    return 0
+
+
+# ------------------------------------------------------------------ resistance
+
+_RES_LABELS_COL = ["Ux", "Uy", "Uz", "Ox", "Oy", "Oz"]
+_RES_LABELS_ROW = ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]
+
+
+def _cmd_resistance(args, parser):
+    for opt, v in (("--length", args.length), ("--width", args.width),
+                   ("--viscosity", args.viscosity)):
+        if not (math.isfinite(v) and v > 0):
+            parser.error(f"argument {opt}: must be a positive finite number, got {v!r}")
+    for opt, v in (("--nx", args.nx), ("--ny", args.ny)):
+        if v < 1:
+            parser.error(f"argument {opt}: must be an integer >= 1, got {v!r}")
+    import numpy as np
+    from .mesh import film_mesh
+    from .stokes import resistance_matrix
+
+    L, W, mu = args.length, args.width, args.viscosity
+    t0 = time.perf_counter()
+    try:
+        mesh = film_mesh(L, W, args.nx, args.ny, grading=args.grading)
+    except ValueError as exc:
+        parser.error(f"invalid mesh: {exc}")
+    area = mesh.areas
+    center = (area[:, None] * mesh.centroids).sum(axis=0) / area.sum()
+    R = resistance_matrix(mesh.nodes, mesh.triangles, mu, center=center)
+    wall = time.perf_counter() - t0
+
+    d = np.sqrt(np.abs(np.diag(R)))
+    Rn = R / np.outer(d, d)                       # scale-free: unit diagonal
+    asym = float(np.max(np.abs(Rn - Rn.T)))
+    eig_min = float(np.linalg.eigvalsh(0.5 * (Rn + Rn.T)).min())
+    trans = {"xx (along the length)": R[0, 0], "yy (across the width)": R[1, 1],
+             "zz (normal to the film)": R[2, 2]}
+    rot = {"xx (about the long axis x) = zeta": R[3, 3],
+           "yy (about the width axis y)": R[4, 4], "zz (about the normal z)": R[5, 5]}
+    norm_t = mu * L
+    norm_rot = {"xx (about the long axis x) = zeta": mu * L * W**2,
+                "yy (about the width axis y)": mu * L**3, "zz (about the normal z)": mu * L**3}
+
+    if args.json:
+        print(json.dumps({
+            "length_m": L, "width_m": W, "viscosity_Pa_s": mu, "nx": args.nx, "ny": args.ny,
+            "grading": args.grading, "nodes": int(mesh.n_nodes),
+            "triangles": int(mesh.n_elements), "center_m": center.tolist(),
+            "R": R.tolist(),
+            "units": {"R[:3,:3]": "N s/m", "R[:3,3:]": "N s", "R[3:,:3]": "N s",
+                      "R[3:,3:]": "N m s"},
+            "zeta_N_m_s": float(R[3, 3]),
+            "translational_drag_N_s_m": [float(R[i, i]) for i in range(3)],
+            "rotational_drag_N_m_s": [float(R[i, i]) for i in range(3, 6)],
+            "normal_to_tangential_drag_ratio": float(R[2, 2] / R[0, 0]),
+            "max_relative_asymmetry": asym, "min_eigenvalue_normalized": eig_min,
+            "wall_time_s": wall}, indent=2))
+        return 0
+
+    print("Resistance matrix of the flat film (Stokes single layer, rigid motion)")
+    print(f"  film    L = {L:.6g} m, W = {W:.6g} m, flat at z = 0, "
+          "x in [0, L], y in [-W/2, W/2]")
+    print(f"  fluid   mu = {mu:.6g} Pa s")
+    print(f"  mesh    {args.nx} x {args.ny} cells, {args.grading} grading, "
+          f"{mesh.n_nodes} nodes, {mesh.n_elements} triangles")
+    print(f"  center  ({center[0]:.6g}, {center[1]:.6g}, {center[2]:.6g}) m (area centroid)")
+    print("  [F; T] exerted on the fluid = R [U; Omega];  units: F-U block N s/m, "
+          "F-Omega and T-U blocks N s, T-Omega block N m s")
+    print("  (F in N, T in N m; U in m/s, Omega = O in rad/s)")
+    print()
+    print("R".ljust(6) + "".join(f"{c:>13}" for c in _RES_LABELS_COL))
+    for i, r in enumerate(_RES_LABELS_ROW):
+        print(f"{r:<6}" + "".join(f"{R[i, j]:13.5e}" for j in range(6)))
+    print()
+    print("Translational drags R_ii (N s/m)" + " " * 16 + "R / (mu L)")
+    for k, v in trans.items():
+        print(f"  {k:<36} {v:13.5e}   {v / norm_t:10.5g}")
+    print("Rotational drags R_ii (N m s)" + " " * 19 + "normalized")
+    for k, v in rot.items():
+        which = "mu L W^2" if "zeta" in k else "mu L^3"
+        print(f"  {k:<36} {v:13.5e}   {v / norm_rot[k]:10.5g}  (/ {which})")
+    print()
+    print(f"zeta = R[3,3] = {R[3, 3]:.6e} N m s   (long-axis rotational drag)")
+    print(f"normal / tangential translational drag R_zz / R_xx = {R[2, 2] / R[0, 0]:.5g}")
+    definite = "positive definite" if eig_min > 0 else "NOT positive definite"
+    print(f"checks: max |R_ij - R_ji| / sqrt(R_ii R_jj) = {asym:.2e};  smallest eigenvalue "
+          f"of the diagonally scaled R = {eig_min:.4g} ({definite})")
+    print(f"wall time {wall:.2f} s")
+    return 0
+
+
+# -------------------------------------------------------------------- progress
+
+def _hms(seconds):
+    if not math.isfinite(seconds):
+        return "--:--:--"
+    s = int(round(seconds))
+    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+class Progress:
+    """A text progress bar on a stream (stderr by default), without dependencies.
+
+    On a terminal the bar is redrawn in place (at most every ``interval`` s);
+    otherwise one line is printed at each 10 % of the steps or every
+    ``line_every`` s, whichever comes first. ``enabled=False`` prints nothing.
+
+    Parameters
+    ----------
+    total : int
+        Expected number of steps.
+    stream : file-like, optional
+        Default ``sys.stderr``.
+    enabled : bool
+    interval, line_every : float
+        Seconds between terminal redraws / between plain lines (at most).
+    """
+
+    def __init__(self, total, stream=None, enabled=True, interval=0.1, line_every=60.0):
+        self.total = max(int(total), 1)
+        self.stream = sys.stderr if stream is None else stream
+        self.enabled = enabled
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval, self.line_every = interval, line_every
+        self.start = time.perf_counter()
+        self.k = 0
+        self._last_draw = -math.inf
+        self._last_decile = 0
+        self._drawn = False
+
+    def line(self, k, sim_time, stage=""):
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / k * (self.total - k) if k > 0 else math.inf
+        frac = min(k / self.total, 1.0)
+        n = 24
+        bar = "#" * int(round(frac * n))
+        return (f"[{bar:<{n}}] {100 * frac:3.0f}% step {k}/{self.total}"
+                f"{'  ' + stage if stage else ''}  t = {sim_time:.4e} s  "
+                f"elapsed {_hms(elapsed)}  ETA {_hms(eta)}")
+
+    def update(self, k, sim_time, stage=""):
+        """Report that ``k`` steps are done and the simulated time is ``sim_time`` (s)."""
+        self.k = k
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if self.tty:
+            if now - self._last_draw >= self.interval or k >= self.total:
+                self.stream.write("\r" + self.line(k, sim_time, stage) + "\033[K")
+                self.stream.flush()
+                self._last_draw, self._drawn = now, True
+            return
+        decile = int(10 * k / self.total)
+        if decile > self._last_decile or now - self._last_draw >= self.line_every:
+            self._last_decile = max(decile, self._last_decile)
+            self.stream.write(self.line(k, sim_time, stage) + "\n")
+            self.stream.flush()
+            self._last_draw = now
+
+    def close(self):
+        """End the bar's line on a terminal."""
+        if self.enabled and self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+    def log(self, text):
+        """Print a message line (clearing the bar first on a terminal)."""
+        if not self.enabled:
+            return
+        if self.tty and self._drawn:
+            self.stream.write("\r\033[K")
+            self._drawn = False
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+# -------------------------------------------------------------------- simulate
+
+class _Recorder:
+    """Callback of Swimmer.advance/run: records one sample per step, drives the bar."""
+
+    def __init__(self, sim, progress):
+        self.rows = []
+        self.progress = progress
+        self.stage = "twist"
+        self.steps = 0
+        self.rotation_index = None   # row at which the field starts rotating
+        self.sample(sim)
+
+    def sample(self, sim):
+        self.rows.append((sim.time, sim.centroid, sim.velocity, sim.field_vector,
+                          sim.theta_max(), sim.phase_lag()))
+
+    def __call__(self, sim):
+        self.steps += 1
+        self.sample(sim)
+        self.progress.update(self.steps, sim.time, self.stage)
+
+    def arrays(self):
+        import numpy as np
+        t, c, v, b, th, lag = (np.array(x, float) for x in zip(*self.rows))
+        return t, c.reshape(-1, 3), v.reshape(-1, 3), b.reshape(-1, 3), th, lag
+
+
+def _plural(n, word):
+    return f"{n:g} {word}" + ("" if n == 1 else "s")
+
+
+def _check_output_path(parser, opt, path):
+    parent = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(parent):
+        parser.error(f"argument {opt}: directory {parent!r} of {path!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        parser.error(f"argument {opt}: directory {parent!r} of {path!r} is not writable")
+    if os.path.isdir(path):
+        parser.error(f"argument {opt}: {path!r} is a directory, expected a file name")
+
+
+def _cmd_simulate(args, parser):
+    p = _build_params(args, parser)
+    twist = args.twist_periods
+    if twist is None:
+        twist = 2.0 if p.design == "bidirectional" else 0.0
+    if not (math.isfinite(twist) and twist >= 0):
+        parser.error(f"argument --twist-periods: must be a finite number >= 0, got {twist!r}")
+    if args.cycles < 1:
+        parser.error(f"argument --cycles: must be an integer >= 1, got {args.cycles!r}")
+    _check_output_path(parser, "--out", args.out)
+    if args.plot is not None:
+        _check_output_path(parser, "--plot", args.plot)
+        from .plotting import supported_formats
+        ext = os.path.splitext(args.plot)[1].lstrip(".").lower()
+        formats = supported_formats()
+        if ext not in formats:
+            parser.error(f"argument --plot: cannot write {args.plot!r}: suffix {ext!r} is not "
+                         f"one of {', '.join(sorted(formats))}")
+
+    import numpy as np
+    from . import solver
+
+    try:
+        sim = solver.Swimmer(p)
+    except ValueError as exc:
+        _parameter_error(parser, exc)
+    spp = p.steps_per_period
+    period = sim.dt * spp                    # nominal period (also for a static field)
+    twist_steps = int(math.ceil(twist * spp * (1 - 1e-12))) if twist > 0 else 0
+    total = twist_steps + args.cycles * spp
+    progress = Progress(total, enabled=not args.quiet)
+    rec = _Recorder(sim, progress)
+    error, status, result = None, 0, None
+    t_wall = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            if twist > 0:
+                progress.log(f"twisting: {_plural(twist, 'period')} of static field at phi0 = "
+                             f"{p.phi0:.4g} rad ({twist_steps} steps)")
+                sim.advance(twist * period, direction=0, callback=rec)
+            rec.stage, rec.rotation_index = "rotate", len(rec.rows) - 1
+            progress.log(f"rotating: {_plural(args.cycles, 'period')}, direction "
+                         f"{args.direction:+d} ({args.cycles * spp} steps)")
+            result = sim.run(args.cycles, direction=args.direction, callback=rec)
+        except solver.SwimmerConvergenceError as exc:
+            error, status = exc, 1
+        except KeyboardInterrupt:
+            error, status = "interrupted (Ctrl-C)", 130
+    progress.close()
+    wall = time.perf_counter() - t_wall
+
+    t, c, v, b, th, lag = rec.arrays()
+    if result is not None:
+        speeds = np.asarray(result.period_speeds, float)
+    elif rec.rotation_index is not None:
+        x_per = c[rec.rotation_index::spp, 0]
+        speeds = np.diff(x_per) / period
+    else:
+        speeds = np.zeros(0)
+    series = solver.SimulationResult(t, c, v, b, th, lag, period, speeds)
+    series.to_csv(args.out)
+
+    plot_note = None
+    if args.plot is not None:
+        from .plotting import plot_run
+        x_tw, theta_tw = sim.twist_profile()
+        try:
+            plot_run(args.plot, t=t, centroid=c, period_speeds=speeds,
+                     speed_scale=p.speed_scale, twist_x=x_tw, twist_theta=theta_tw,
+                     positions=sim.positions, triangles=sim.mesh.triangles,
+                     title=f"{p.design}: Fn = {p.fluid_number:.4g}, Mn = "
+                           f"{p.magnetic_number:.4g}, M* = {p.responsiveness:.4g}"
+                           + ("" if error is None else f"  (stopped at t = {sim.time:.4g} s)"),
+                     rotation_start=(t[rec.rotation_index]
+                                     if rec.rotation_index is not None else 0.0))
+            plot_note = args.plot
+        except Exception as exc:  # a figure must never lose the run: report and go on
+            plot_note = f"not written ({type(exc).__name__}: {exc})"
+            status = status or 1
+
+    U = float(speeds[-1]) if speeds.size else math.nan
+    U_star = U / p.speed_scale if p.speed_scale > 0 else math.nan
+    theta_final = float(np.degrees(th[-1]))
+    theta_peak = float(np.degrees(np.max(th)))
+    stages = (f"{_plural(twist, 'period')} static field ({twist_steps} steps), then "
+              if twist > 0 else "") + \
+        f"{_plural(args.cycles, 'rotating period')} ({args.cycles * spp} steps), direction " \
+        f"{args.direction:+d}"
+    rows = [
+        ("stages", stages),
+        ("completed", f"{rec.steps} of {total} steps, simulated time {t[-1]:.6g} s, "
+                      f"wall time {wall:.1f} s"
+                      + ("" if error is None else "  (STOPPED EARLY)")),
+        ("fluid number Fn", f"{p.fluid_number:.6g}"),
+        ("magnetic number Mn", f"{p.magnetic_number:.6g}"),
+        ("responsiveness M*", f"{p.responsiveness:.6g}"),
+        ("swimming speed U", f"{U:.6g} m/s (mean x-velocity over the last full period)"),
+        ("normalized speed U*", f"{U_star:.6g} (U L / (omega W^2))"),
+        ("period speeds", ", ".join(f"{s:.4g}" for s in speeds) + " m/s"
+                          if speeds.size else "none (no full rotating period)"),
+        ("twist theta_max", f"{theta_final:.4g} deg at the end "
+                            f"(largest over the run {theta_peak:.4g} deg)"),
+        ("CSV", f"{args.out} ({len(t)} rows)"),
+    ]
+    if args.plot is not None:
+        rows.append(("plot", plot_note))
+    w = max(len(k) for k, _ in rows)
+    print(p)
+    print()
+    print("\n".join(["Results"] + [f"  {k:<{w}}  {v}" for k, v in rows]))
+    sys.stdout.flush()
+
+    _report_warnings(caught, args.quiet)
+    if error is not None:
+        print(f"{parser.prog}: error: {error}; wrote the {len(t)} rows computed up to "
+              f"t = {t[-1]:.6g} s to {args.out}", file=sys.stderr)
+    return status
+
+
+def _report_warnings(caught, quiet):
+    """Print each distinct warning once, with its count, to stderr."""
+    if quiet or not caught:
+        return
+    seen = {}
+    for w in caught:
+        key = (w.category.__name__, w.filename, w.lineno)
+        if key not in seen:
+            seen[key] = [0, str(w.message)]
+        seen[key][0] += 1
+    for (cat, fname, line), (count, msg) in seen.items():
+        print(f"warning ({count}x) {cat} at {os.path.basename(fname)}:{line}: {msg}"
+              + (" (first occurrence)" if count > 1 else ""), file=sys.stderr)
+
+
+# ------------------------------------------------------------------------ main
+
+def main(argv=None):
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code.
+
+    Never raises ``SystemExit``: ``--help`` and ``--version`` return 0, usage
+    errors (reported on stderr by argparse) return 2, a solver failure 1, an
+    interruption 130. ``python -m swimmer_fmu`` passes the code to ``sys.exit``.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args, parser.subcommands[args.command]))
+    except SystemExit as exc:  # argparse: --help, --version, usage errors
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 2)
