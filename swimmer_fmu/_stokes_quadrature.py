@@ -88,7 +88,7 @@ def _cross(a, b):
 
 
 def _dot(a, b):
-    return np.einsum("...i,...i->...", a, b)
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def stokeslet_blocks(r):
@@ -103,7 +103,7 @@ def stokeslet_blocks(r):
     return K
 
 
-def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR):
+def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR, vertex=None):
     """Integrals of K N_a over triangles, accurate for any x (also on the triangle).
 
     Parameters
@@ -114,6 +114,10 @@ def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR):
         Triangle vertices (P, vertex, xyz), m.
     n_angular : int
         Gauss points per angular piece.
+    vertex : ndarray of int, shape (P,), optional
+        For singular pairs: local index of the vertex that coincides with x.
+        Only the sub-triangle opposite to it is then integrated (the other two
+        have zero area); same result, a third of the work.
 
     Returns
     -------
@@ -130,16 +134,23 @@ def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR):
     p = x - zs[:, None] * n                          # projection onto the plane
     scale = np.sqrt(A2)
     zs = np.where(np.abs(zs) <= 1e-12 * scale, 0.0, zs)
+    if vertex is not None:
+        zs = np.zeros_like(zs)
+        p = x
     z = np.abs(zs)
     sgn = np.sign(zs)
     # barycentric gradients and values at p
     Yb = np.roll(Y, -1, axis=1)                      # Y_{a+1}
     Yc = np.roll(Y, -2, axis=1)                      # Y_{a+2}
     grad = _cross(n[:, None, :], Yc - Yb) / A2[:, None, None]     # (P, 3a, 3)
-    alpha = 1.0 + np.einsum("pai,pai->pa", grad, p[:, None, :] - Y)  # N_a(p)  (P, 3a)
+    alpha = 1.0 + _dot(grad, p[:, None, :] - Y)                    # N_a(p)  (P, 3a)
     # sub-triangles (p, Y_k, Y_k+1)
     a_ = Y - p[:, None, :]                           # (P, 3k, 3)
     f = Yb - Y                                        # edge vectors (P, 3k, 3)
+    if vertex is not None:                            # keep side k = vertex + 1 only
+        k = ((np.asarray(vertex) + 1) % 3)[:, None, None]
+        a_ = np.take_along_axis(a_, k, axis=1)
+        f = np.take_along_axis(f, k, axis=1)
     J = _dot(_cross(a_, a_ + f), n[:, None, :])      # signed 2 x area (P, 3k)
     aa = _dot(f, f)
     sa = np.sqrt(aa)
@@ -185,7 +196,8 @@ def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR):
     K3 = 1.0 / (ss * (ss + zz) ** 2)
     zK3 = zz * K3
     K4 = (ss + 2.0 * zz**2 / ss - 3.0 * L) / (2.0 * D2 * D2)
-    beta = np.einsum("pai,pkqi->pkqa", grad, d)                  # (P, 3k, Q, 3a)
+    beta = np.matmul(d.reshape(P, -1, 3), grad.transpose(0, 2, 1)).reshape(
+        d.shape[:3] + (3,))                                      # (P, 3k, Q, 3a)
     al = alpha[:, None, None, :]
     W = wt[..., None]
     nq = d.shape[1] * d.shape[2]
@@ -216,7 +228,7 @@ def gauss_pairs(x, Y, n=N_NEAR):
     """
     bary, wq = collapsed_triangle_rule(n)
     area = 0.5 * np.linalg.norm(_cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]), axis=-1)
-    yq = np.einsum("qa,pai->pqi", bary, Y)                      # (P, Q, 3)
+    yq = np.matmul(bary, Y)                                     # (P, Q, 3)
     K = stokeslet_blocks(x[:, None, :] - yq)                    # (P, Q, 3, 3)
     W = area[:, None, None] * (wq[:, None] * bary)[None]        # (P, Q, 3a)
     P, Q = W.shape[:2]

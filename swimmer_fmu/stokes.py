@@ -85,8 +85,11 @@ def _mass_matrix(nodes, triangles):
     return sp.csr_matrix((data, (rows, cols)), shape=(n, n))
 
 
-def _pair_rule(rule, nodes, triangles, pi, pe):
+def _pair_rule(rule, nodes, triangles, pi, pe, extra=None):
     """Corrections (accurate rule - far rule) for pairs (node pi, triangle pe).
+
+    ``rule(x, Y[, extra])`` integrates a chunk of pairs; ``extra`` (P,) is an
+    optional per-pair array passed through in chunks.
 
     Returns the row nodes (P, 3), column nodes (P, 3) and 3 x 3 blocks
     (P, 3, 3, 3) of ``8 pi mu G`` to add.
@@ -95,7 +98,8 @@ def _pair_rule(rule, nodes, triangles, pi, pe):
     for s in range(0, pi.size, _PAIR_CHUNK):
         x = nodes[pi[s:s + _PAIR_CHUNK]]
         Y = nodes[triangles[pe[s:s + _PAIR_CHUNK]]]
-        blocks[s:s + _PAIR_CHUNK] = rule(x, Y) - _q.midpoint_pairs(x, Y)
+        args = () if extra is None else (extra[s:s + _PAIR_CHUNK],)
+        blocks[s:s + _PAIR_CHUNK] = rule(x, Y, *args) - _q.midpoint_pairs(x, Y)
     return np.repeat(pi[:, None], 3, axis=1), triangles[pe], blocks
 
 
@@ -131,17 +135,18 @@ def _assemble(nodes, triangles, eta_near=_q.ETA_NEAR, eta_far=_q.ETA_FAR,
     si, se, ni, ne, mi, me = _q.classify_pairs(nodes, triangles, cent, radii,
                                                eta_near, eta_far, cchunk)
 
-    def sing(x, Y):
-        return _q.semi_analytic_pairs(x, Y, n_angular)
+    def sing(x, Y, vertex=None):
+        return _q.semi_analytic_pairs(x, Y, n_angular, vertex)
 
     def gauss(x, Y):
         return _q.gauss_pairs(x, Y, n_near)
 
-    r1, c1, b1 = _pair_rule(sing, nodes, triangles, np.concatenate([si, ni]),
-                            np.concatenate([se, ne]))
+    sa = np.tile(np.arange(3), triangles.shape[0])     # local vertex of si in se
+    r0, c0, b0 = _pair_rule(sing, nodes, triangles, si, se, sa)
+    r1, c1, b1 = _pair_rule(sing, nodes, triangles, ni, ne)
     r2, c2, b2 = _pair_rule(gauss, nodes, triangles, mi, me)
-    _add_blocks(out, np.concatenate([r1, r2]), np.concatenate([c1, c2]),
-                np.concatenate([b1, b2]))
+    _add_blocks(out, np.concatenate([r0, r1, r2]), np.concatenate([c0, c1, c2]),
+                np.concatenate([b0, b1, b2]))
     return out.reshape(3 * N, 3 * N)
 
 

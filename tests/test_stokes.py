@@ -235,8 +235,15 @@ def test_resistance_follows_rigid_body_kinematics(chiral):
 # ---------------------------------------------------------------- quadrature
 
 def _all_accurate(nodes, tri):
-    """Every pair by the semi-analytic rule with 12 angular points (reference)."""
-    return stokes._assemble(nodes, tri, eta_near=1e30, eta_far=2e30, n_angular=12)
+    """Independent reference: every (node, triangle) pair by the semi-analytic rule
+    with 12 angular points, scattered with np.add.at (no far field, no corrections)."""
+    N, E = nodes.shape[0], tri.shape[0]
+    pi, pe = (a.ravel() for a in np.meshgrid(np.arange(N), np.arange(E), indexing="ij"))
+    blocks = q.semi_analytic_pairs(nodes[pi], nodes[tri[pe]], n_angular=12)
+    G = np.zeros((N, 3, N, 3))
+    for a in range(3):
+        np.add.at(G.transpose(0, 2, 1, 3), (pi, tri[pe, a]), blocks[:, a])
+    return G.reshape(3 * N, 3 * N)
 
 
 @pytest.mark.parametrize("case", ["sphere", "disk", "chiral film"])
@@ -300,6 +307,8 @@ def test_singular_rule_matches_high_order_duffy():
                                 q.stokeslet_blocks(Yv[0] - y)), v, axis=0)
         got = q.semi_analytic_pairs(Y[v][None], Y[None])[0]
         assert np.abs(got - ref).max() < 1e-9 * np.abs(ref).max()
+        fast = q.semi_analytic_pairs(Y[v][None], Y[None], vertex=np.array([v]))[0]
+        assert np.abs(fast - got).max() < 1e-13 * np.abs(ref).max()
 
 
 def test_skewed_triangle_near_singular():
