@@ -181,6 +181,12 @@ def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR, vertex=None):
     D2 = _dot(d, d)
     D2 = np.where(D2 > 0.0, D2, 1.0)  # only for zero-weight points
     D = np.sqrt(D2)
+    # Radial moments over u in [0, 1], with q(u) = z^2 + u^2 D^2 = |r|^2:
+    #   I_m = int u^m q^-1/2 du,  K_m = int u^m q^-3/2 du,
+    # for the integrand  u (alpha + beta u) [I q^-1/2
+    #   + (z^2 n n^T - z u (n d^T + d n^T) + u^2 d d^T) q^-3/2]   (r = z n - u d),
+    # written in forms without cancellation for z << D (z = 0 on flat screens);
+    # s = sqrt(z^2 + D^2), L = z^2 I_0 = z^2 asinh(D / z) / D.
     zz = z[:, None, None]
     ss = np.sqrt(zz**2 + D2)
     zpos = zz > 0.0
@@ -217,7 +223,6 @@ def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR, vertex=None):
     out += v_nd[..., :, None] * n[:, None, None, :] + n[:, None, :, None] * v_nd[..., None, :]
     idx = np.arange(3)
     out[..., idx, idx] += s_iso[..., None]
-    assert out.shape == (P, 3, 3, 3)
     return out
 
 

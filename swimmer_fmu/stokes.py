@@ -13,21 +13,32 @@ values ``t``, and the equation is collocated at the nodes: ``v = G t`` with the
 dense (3N, 3N) matrix of :func:`single_layer_matrix`. Nodal forces on the fluid
 are ``F = Mt t`` (:func:`traction_force_matrix`).
 
-Quadrature (details in :mod:`swimmer_fmu._stokes_quadrature`): triangles that
-contain the collocation node use a Duffy transformation from that node (radial
-integral exact, angular one by sinh-mapped Gauss-Legendre); triangles closer
-than ``ETA_NEAR`` = 2 circumradii use the same rule from the projection of the
-node onto their plane; up to ``ETA_FAR`` = 5 circumradii a 16-point collapsed
-Gauss rule; beyond, the 3-point edge-midpoint rule, whose ~3N points are shared
-by neighbouring triangles. Relative to an all-pairs accurate assembly the
-matrix agrees to ~1e-4 (checked in ``tests/test_stokes.py``).
+Quadrature (details in :mod:`swimmer_fmu._stokes_quadrature`), chosen per
+(node, triangle) pair by ``eta = |x - c_T| / R_T`` (distance to the centroid over
+the largest centroid-vertex distance):
+
+* triangles that contain the collocation node: Duffy transformation from that
+  node, radial integral in closed form, angular one by sinh-mapped
+  Gauss-Legendre (6 points per piece);
+* ``eta < ETA_NEAR = 2``: the same rule from the projection of the node onto the
+  triangle's plane (three signed sub-triangles), accurate also for skewed
+  slivers and for nodes slightly off the plane;
+* ``ETA_NEAR <= eta < ETA_FAR = 4``: 9-point collapsed Gauss rule;
+* beyond: the 3-point edge-midpoint rule, whose points are shared by the two
+  triangles of an edge, so the whole far field costs ~3N kernel evaluations per
+  node and is assembled as dense blocks; the other rules replace its share.
+
+Against an independent all-pairs accurate assembly the matrix agrees to 6.5e-4
+of its largest entry and resistance matrices to 5e-5 (sphere, cosine-graded
+disk, twisted and bent films; ``tests/test_stokes.py``).
 
 Arrays follow the package conventions: node-major flattened vectors, (3N,) =
 ``v.reshape(N, 3)``; SI units.
 
-Cost: at ~1700 nodes assembly is about as fast as the LU factorization of the
-result (``benchmarks/bench_stokes.py``); memory is the (3N, 3N) result plus
-O(chunk) temporaries.
+Cost (``benchmarks/bench_stokes.py``, 2-core machine): 0.04 s at 105 nodes,
+0.2 s at 369, 1.6-2.5 s at 1548 nodes, where the LU factorization of the result
+takes 2-5 s (assembly / LU = 0.3-0.8). Memory: the (3N, 3N) result plus
+~40 % of it in bounded chunked temporaries.
 """
 
 from __future__ import annotations

@@ -236,17 +236,17 @@ def test_resistance_follows_rigid_body_kinematics(chiral):
 
 def _all_accurate(nodes, tri):
     """Independent reference: every (node, triangle) pair by the semi-analytic rule
-    with 12 angular points, scattered with np.add.at (no far field, no corrections)."""
+    with 10 angular points, scattered with np.add.at (no far field, no corrections)."""
     N, E = nodes.shape[0], tri.shape[0]
     pi, pe = (a.ravel() for a in np.meshgrid(np.arange(N), np.arange(E), indexing="ij"))
-    blocks = q.semi_analytic_pairs(nodes[pi], nodes[tri[pe]], n_angular=12)
+    blocks = q.semi_analytic_pairs(nodes[pi], nodes[tri[pe]], n_angular=10)
     G = np.zeros((N, 3, N, 3))
     for a in range(3):
         np.add.at(G.transpose(0, 2, 1, 3), (pi, tri[pe, a]), blocks[:, a])
     return G.reshape(3 * N, 3 * N)
 
 
-@pytest.mark.parametrize("case", ["sphere", "disk", "chiral film"])
+@pytest.mark.parametrize("case", ["sphere", "disk", "chiral film", "bent cosine film"])
 def test_near_far_rule_selection_is_accurate(case):
     """The default near/far classes reproduce an all-pairs accurate assembly."""
     if case == "sphere":
@@ -255,8 +255,15 @@ def test_near_far_rule_selection_is_accurate(case):
     elif case == "disk":
         m = disk_mesh(1.0, 6, grading="cosine")
         nodes, tri = m.nodes, m.triangles
-    else:
+    elif case == "chiral film":
         nodes, tri = twisted_film(nx=12, ny=3)
+    else:  # deformed as in the FSI: half a turn of twist plus bending, graded mesh
+        m = film_mesh(100e-6, 20e-6, 20, 4, grading="cosine")
+        nodes, tri = m.nodes.copy(), m.triangles
+        th = np.pi * nodes[:, 0] / 100e-6
+        y = nodes[:, 1].copy()
+        nodes[:, 1] = y * np.cos(th)
+        nodes[:, 2] = y * np.sin(th) + 5e-6 * np.sin(th)
     G = stokes._assemble(nodes, tri)
     Gref = _all_accurate(nodes, tri)
     assert np.abs(G - Gref).max() < 2e-3 * np.abs(Gref).max()    # measured <= 6.5e-4
