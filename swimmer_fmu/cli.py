@@ -35,6 +35,7 @@ import os
 import re
 import sys
 import time
+import traceback
 import warnings
 
 from . import __version__
@@ -218,6 +219,11 @@ def build_parser():
     p.add_argument("--grading", choices=MESH_GRADINGS, default=d["grading"],
                    help="mesh spacing; cosine refines toward the edges, where the "
                         f"traction is singular (default {d['grading']})")
+    p.add_argument("--refine", type=int, default=0, metavar="K",
+                   help="also compute on K meshes refined by 2, 4, ... 2^K in both "
+                        "directions and print a convergence table of the drags, with the "
+                        "observed order and a Richardson estimate for K >= 2 (meshes, "
+                        "0 to 4; default 0; 2 takes about 10 s)")
     p.add_argument("--json", action="store_true",
                    help="print the result as JSON (SI units) instead of tables "
                         "(default: tables)")
@@ -332,6 +338,48 @@ _RES_LABELS_COL = ["Ux", "Uy", "Uz", "Ox", "Oy", "Oz"]
 _RES_LABELS_ROW = ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]
 
 
+def _film_resistance(L, W, mu, nx, ny, grading):
+    """(mesh, center, R, wall time) of the flat film about its area centroid."""
+    from .mesh import film_mesh
+    from .stokes import resistance_matrix
+
+    t0 = time.perf_counter()
+    mesh = film_mesh(L, W, nx, ny, grading=grading)
+    area = mesh.areas
+    center = (area[:, None] * mesh.centroids).sum(axis=0) / area.sum()
+    R = resistance_matrix(mesh.nodes, mesh.triangles, mu, center=center)
+    return mesh, center, R, time.perf_counter() - t0
+
+
+_DIAG_NAMES = ["R_xx", "R_yy", "R_zz", "zeta", "R_rot_yy", "R_rot_zz"]
+_DIAG_UNITS = ["N s/m"] * 3 + ["N m s"] * 3
+
+
+def _refinement_study(levels):
+    """Observed order and Richardson estimate of each drag from the last three meshes.
+
+    ``levels`` are (nx, ny, nodes, diag(R)) on meshes refined by 2 each time.
+    With errors ``e h^p`` and mesh ratio 2: ``r = (b - a) / (c - b) = 2^p`` and the
+    limit is ``c + (c - b) / (r - 1)``. Returns a list of dicts per diagonal entry
+    (empty with fewer than 3 levels; nan where the sequence is not monotone).
+    """
+    import numpy as np
+
+    if len(levels) < 3:
+        return []
+    a, b, c = (np.asarray(lv[3], float) for lv in levels[-3:])
+    out = []
+    for i, name in enumerate(_DIAG_NAMES):
+        d1, d2 = b[i] - a[i], c[i] - b[i]
+        if d1 == 0 or d2 == 0 or d1 / d2 <= 1:
+            out.append({"name": name, "order": math.nan, "extrapolated": math.nan})
+            continue
+        ratio = d1 / d2
+        out.append({"name": name, "order": math.log2(ratio),
+                    "extrapolated": c[i] + d2 / (ratio - 1)})
+    return out
+
+
 def _cmd_resistance(args, parser):
     for opt, v in (("--length", args.length), ("--width", args.width),
                    ("--viscosity", args.viscosity)):
@@ -340,20 +388,21 @@ def _cmd_resistance(args, parser):
     for opt, v in (("--nx", args.nx), ("--ny", args.ny)):
         if v < 1:
             parser.error(f"argument {opt}: must be an integer >= 1, got {v!r}")
+    if not 0 <= args.refine <= 4:
+        parser.error(f"argument --refine: must be an integer in [0, 4], got {args.refine!r}")
     import numpy as np
-    from .mesh import film_mesh
-    from .stokes import resistance_matrix
 
     L, W, mu = args.length, args.width, args.viscosity
-    t0 = time.perf_counter()
     try:
-        mesh = film_mesh(L, W, args.nx, args.ny, grading=args.grading)
+        mesh, center, R, wall = _film_resistance(L, W, mu, args.nx, args.ny, args.grading)
     except ValueError as exc:
         parser.error(f"invalid mesh: {exc}")
-    area = mesh.areas
-    center = (area[:, None] * mesh.centroids).sum(axis=0) / area.sum()
-    R = resistance_matrix(mesh.nodes, mesh.triangles, mu, center=center)
-    wall = time.perf_counter() - t0
+    levels = [(args.nx, args.ny, mesh.n_nodes, np.diag(R).copy(), wall)]
+    for k in range(1, args.refine + 1):
+        nx, ny = args.nx * 2**k, args.ny * 2**k
+        m_k, _, R_k, w_k = _film_resistance(L, W, mu, nx, ny, args.grading)
+        levels.append((nx, ny, m_k.n_nodes, np.diag(R_k).copy(), w_k))
+    study = _refinement_study(levels)
 
     d = np.sqrt(np.abs(np.diag(R)))
     Rn = R / np.outer(d, d)                       # scale-free: unit diagonal
@@ -361,11 +410,9 @@ def _cmd_resistance(args, parser):
     eig_min = float(np.linalg.eigvalsh(0.5 * (Rn + Rn.T)).min())
     trans = {"xx (along the length)": R[0, 0], "yy (across the width)": R[1, 1],
              "zz (normal to the film)": R[2, 2]}
-    rot = {"xx (about the long axis x) = zeta": R[3, 3],
-           "yy (about the width axis y)": R[4, 4], "zz (about the normal z)": R[5, 5]}
-    norm_t = mu * L
-    norm_rot = {"xx (about the long axis x) = zeta": mu * L * W**2,
-                "yy (about the width axis y)": mu * L**3, "zz (about the normal z)": mu * L**3}
+    rot = {"xx (about the long axis x) = zeta": (R[3, 3], mu * L * W**2, "mu L W^2"),
+           "yy (about the width axis y)": (R[4, 4], mu * L**3, "mu L^3"),
+           "zz (about the normal z)": (R[5, 5], mu * L**3, "mu L^3")}
 
     if args.json:
         print(json.dumps({
@@ -380,7 +427,10 @@ def _cmd_resistance(args, parser):
             "rotational_drag_N_m_s": [float(R[i, i]) for i in range(3, 6)],
             "normal_to_tangential_drag_ratio": float(R[2, 2] / R[0, 0]),
             "max_relative_asymmetry": asym, "min_eigenvalue_normalized": eig_min,
-            "wall_time_s": wall}, indent=2))
+            "wall_time_s": wall,
+            "refinement": [{"nx": nx, "ny": ny, "nodes": int(n), "diagonal": dg.tolist(),
+                            "wall_time_s": w} for nx, ny, n, dg, w in levels],
+            "richardson": study}, indent=2))
         return 0
 
     print("Resistance matrix of the flat film (Stokes single layer, rigid motion)")
@@ -389,10 +439,10 @@ def _cmd_resistance(args, parser):
     print(f"  fluid   mu = {mu:.6g} Pa s")
     print(f"  mesh    {args.nx} x {args.ny} cells, {args.grading} grading, "
           f"{mesh.n_nodes} nodes, {mesh.n_elements} triangles")
-    print(f"  center  ({center[0]:.6g}, {center[1]:.6g}, {center[2]:.6g}) m (area centroid)")
-    print("  [F; T] exerted on the fluid = R [U; Omega];  units: F-U block N s/m, "
-          "F-Omega and T-U blocks N s, T-Omega block N m s")
-    print("  (F in N, T in N m; U in m/s, Omega = O in rad/s)")
+    print(f"  center  ({center[0]:.6g}, {center[1]:.3g}, {center[2]:.3g}) m (area centroid)")
+    print("  [F; T] exerted on the fluid = R [U; Omega], F in N, T in N m, U in m/s, "
+          "Omega (O) in rad/s;")
+    print("  units of R: F-U block N s/m, F-Omega and T-U blocks N s, T-Omega block N m s")
     print()
     print("R".ljust(6) + "".join(f"{c:>13}" for c in _RES_LABELS_COL))
     for i, r in enumerate(_RES_LABELS_ROW):
@@ -400,11 +450,10 @@ def _cmd_resistance(args, parser):
     print()
     print("Translational drags R_ii (N s/m)" + " " * 16 + "R / (mu L)")
     for k, v in trans.items():
-        print(f"  {k:<36} {v:13.5e}   {v / norm_t:10.5g}")
+        print(f"  {k:<36} {v:13.5e}   {v / (mu * L):10.5g}")
     print("Rotational drags R_ii (N m s)" + " " * 19 + "normalized")
-    for k, v in rot.items():
-        which = "mu L W^2" if "zeta" in k else "mu L^3"
-        print(f"  {k:<36} {v:13.5e}   {v / norm_rot[k]:10.5g}  (/ {which})")
+    for k, (v, scale, which) in rot.items():
+        print(f"  {k:<36} {v:13.5e}   {v / scale:10.5g}  (/ {which})")
     print()
     print(f"zeta = R[3,3] = {R[3, 3]:.6e} N m s   (long-axis rotational drag)")
     print(f"normal / tangential translational drag R_zz / R_xx = {R[2, 2] / R[0, 0]:.5g}")
@@ -412,6 +461,27 @@ def _cmd_resistance(args, parser):
     print(f"checks: max |R_ij - R_ji| / sqrt(R_ii R_jj) = {asym:.2e};  smallest eigenvalue "
           f"of the diagonally scaled R = {eig_min:.4g} ({definite})")
     print(f"wall time {wall:.2f} s")
+    if args.refine:
+        print()
+        print(f"Mesh refinement ({args.grading} grading; diagonal of R, SI units as above)")
+        print(f"{'mesh':>9} {'nodes':>6}" + "".join(f"{n:>12}" for n in _DIAG_NAMES)
+              + f"{'time (s)':>10}")
+        for nx, ny, n, dg, w in levels:
+            print(f"{f'{nx}x{ny}':>9} {n:>6}" + "".join(f"{v:12.5e}" for v in dg)
+                  + f"{w:10.2f}")
+        if study:
+            print(f"{'order':>9} {'':>6}" + "".join(f"{s['order']:12.3g}" for s in study)
+                  + "   (observed, last 3 meshes)")
+            print(f"{'Richardson':>9} {'':>5}" + "".join(f"{s['extrapolated']:12.5e}"
+                                                     for s in study))
+            best = [s["extrapolated"] if math.isfinite(s["extrapolated"]) else lv
+                    for s, lv in zip(study, levels[-1][3])]
+            against = "Richardson estimate"
+        else:
+            best, against = levels[-1][3], "finest mesh"
+        print(f"{'error':>9} {'':>6}" + "".join(
+            f"{(levels[0][3][i] / best[i] - 1) * 100:+11.2f}%" for i in range(6))
+            + f"   ({levels[0][0]}x{levels[0][1]} against the {against})")
     return 0
 
 
@@ -575,7 +645,9 @@ def _cmd_simulate(args, parser):
     total = twist_steps + args.cycles * spp
     progress = Progress(total, enabled=not args.quiet)
     rec = _Recorder(sim, progress)
-    error, status, result = None, 0, None
+    error, status, result, crash = None, 0, None, None
+    progress.log(f"simulate: {p.design}, Fn = {p.fluid_number:.4g}, Mn = "
+                 f"{p.magnetic_number:.4g}, mesh {p.nx} x {p.ny}, {total} steps")
     t_wall = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -592,6 +664,9 @@ def _cmd_simulate(args, parser):
             error, status = exc, 1
         except KeyboardInterrupt:
             error, status = "interrupted (Ctrl-C)", 130
+        except Exception as exc:  # a solver bug must not lose the run either
+            error, status = f"unexpected solver error {type(exc).__name__}: {exc}", 1
+            crash = traceback.format_exc()
     progress.close()
     wall = time.perf_counter() - t_wall
 
@@ -657,6 +732,8 @@ def _cmd_simulate(args, parser):
     sys.stdout.flush()
 
     _report_warnings(caught, args.quiet)
+    if crash is not None:
+        print(crash, file=sys.stderr, end="")
     if error is not None:
         print(f"{parser.prog}: error: {error}; wrote the {len(t)} rows computed up to "
               f"t = {t[-1]:.6g} s to {args.out}", file=sys.stderr)

@@ -300,6 +300,23 @@ def test_resistance_scales_with_viscosity_and_json_matches(capsys):
     assert a["nodes"] == 27 and a["center_m"][0] == pytest.approx(50e-6)
 
 
+def test_resistance_refinement_study(capsys):
+    assert main(["resistance", "--nx", "8", "--ny", "2", "--refine", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    levels = data["refinement"]
+    assert [(lv["nx"], lv["ny"]) for lv in levels] == [(8, 2), (16, 4), (32, 8)]
+    zeta = [lv["diagonal"][3] for lv in levels]
+    rich = data["richardson"][3]
+    assert rich["name"] == "zeta" and rich["order"] > 0.5
+    # the estimate lies beyond the finest mesh, on the side the sequence converges to
+    assert abs(rich["extrapolated"] - zeta[2]) < abs(zeta[2] - zeta[1])
+    assert (rich["extrapolated"] - zeta[2]) * (zeta[2] - zeta[1]) > 0
+    assert main(["resistance", "--nx", "8", "--ny", "2", "--refine", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "Richardson" in out and "32x8" in out and "order" in out
+    assert main(["resistance", "--refine", "9"]) == 2
+
+
 # ------------------------------------------------------------- simulate (fake swimmer)
 
 def test_simulate_writes_csv_plot_and_summary(tmp_path, capsys, fake):
@@ -366,6 +383,20 @@ def test_simulate_convergence_failure_keeps_partial_csv(tmp_path, capsys, fake, 
     res = parse_results(cap.out)
     assert "19 of 32 steps" in res["completed"] and "STOPPED EARLY" in res["completed"]
     assert res["period speeds"].startswith("none")
+
+
+def test_simulate_unexpected_solver_error_keeps_partial_csv(tmp_path, capsys, fake,
+                                                            monkeypatch):
+    def boom(self, *a, **k):
+        raise np.linalg.LinAlgError("singular matrix (fake)")
+
+    monkeypatch.setattr(FakeSwimmer, "run", boom)
+    out = tmp_path / "e.csv"
+    assert main(["simulate", "--design", "bidirectional", *TINY, "--twist-periods", "1",
+                 "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "LinAlgError: singular matrix (fake)" in err
+    assert read_csv(out)[1].shape == (1 + 8, 12)          # the twisting stage survived
 
 
 def test_simulate_failure_after_full_periods_reports_them(tmp_path, capsys, fake, monkeypatch):
