@@ -77,9 +77,12 @@ def _check_mu(mu):
 
 
 def _check_center(center):
-    c = np.asarray(center, dtype=float) if np.ndim(center) else None
+    try:
+        c = np.asarray(center, dtype=float)
+    except (TypeError, ValueError):
+        c = None
     if c is None or c.shape != (3,):
-        raise ValueError(f"center must be a point of shape (3,), got {center!r}")
+        raise ValueError(f"center must be a point of shape (3,) in m, got {center!r}")
     if not np.isfinite(c).all():
         raise ValueError(f"center must be finite, got {c.tolist()}")
     return c

@@ -7,10 +7,11 @@ Reference values (mu viscosity, a radius, U speed, Omega rotation rate):
   diameter and about the axis 32/3 mu a^3 Omega, broadside traction jump
   8 mu U / (pi sqrt(a^2 - r^2)).
 
-Measured (see the module constants): the 642-node icosphere is within 0.14 %
+Measured (also quoted beside each assertion): the 642-node icosphere is within 0.14 %
 (translation) and 0.41 % (rotation), converging at O(h^2); on cosine-graded disks
 (61, 217, 469 nodes) the errors fall at about O(h) (the traction jump is
-singular like d^-1/2 at the rim) to 0.5 % / 0.5 % / 1.5 % / 1.5 % at 469 nodes.
+singular like d^-1/2 at the rim) to +0.50 % / +0.51 % / +1.47 % / +1.49 % at 469 nodes
+(broadside, edgewise, about a diameter, about the axis).
 """
 
 import numpy as np
@@ -378,7 +379,7 @@ def test_bad_viscosity(mu):
 
 
 @pytest.mark.parametrize("center", [(0.0, 0.0), (1.0, 2.0, 3.0, 4.0), 0.0,
-                                    (0.0, np.nan, 0.0)])
+                                    (0.0, np.nan, 0.0), ("a", "b", "c"), None])
 def test_bad_center(center):
     m = sphere_mesh(1.0, 0)
     with pytest.raises(ValueError, match="center"):
