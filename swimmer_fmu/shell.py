@@ -427,10 +427,13 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
     drilling : float
         Drilling penalty factor (see :mod:`swimmer_fmu.shell`).
     tol : float
-        Residual criterion: ``||r_free|| <= tol * ||lambda loads||``.
+        Residual criterion: ``||r_free|| <= tol * ||lambda loads||`` (moments
+        divided by Lc, the mesh size), or the residual's round-off level
+        (estimated from the stiffness and the coordinates) if that is larger.
     increment_tol : float
-        Increment criterion on the last Newton correction:
-        ``sqrt(||du||^2 / Lc^2 + ||dtheta||^2) <= increment_tol``, Lc the mesh size.
+        Increment criterion on the last Newton correction, relative to the whole
+        load increment in the norm ``sqrt(||du||^2 / Lc^2 + ||dtheta||^2)``
+        (or at round-off level). Both criteria must hold.
     max_iter : int
         Newton iterations per increment before it counts as failed.
     max_cuts : int
@@ -467,6 +470,7 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
     Lc = model.length_scale
     # residual weights: moments divided by the length scale so both parts are forces
     wres = np.tile(np.r_[1.0, 1.0, 1.0, 1.0 / Lc, 1.0 / Lc, 1.0 / Lc], N)[free]
+    eps = np.finfo(float).eps
     x = model.nodes.copy()
     R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
     lam = 0.0
@@ -488,7 +492,7 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
         norms = []
         incs = []
         ok = False
-        dn = np.inf
+        dn = total = np.inf
         with warnings.catch_warnings():
             warnings.simplefilter("error", spla.MatrixRankWarning)
             for it in range(max_iter + 1):
@@ -496,17 +500,23 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
                 r = (target * F - fint)[free]
                 rn = float(np.linalg.norm(r * wres))
                 norms.append(rn)
-                # round-off level of the residual: element forces cancel at the nodes
-                floor = 1e3 * np.finfo(float).eps * float(np.linalg.norm(fabs[free] * wres))
+                Kff = K[free][:, free]
+                # round-off level of the residual: coordinates carry eps |x| errors
+                # through the stiffness, and element forces cancel at the nodes
+                q = np.hstack([np.abs(xt) + Lc, np.ones((N, 3))]).ravel()[free]
+                noise = abs(Kff) @ q + 100.0 * fabs[free]
+                floor = 10.0 * eps * float(np.linalg.norm(noise * wres))
+                dfloor = 100.0 * eps * math.sqrt(free.size) * (1.0 + np.abs(xt).max() / Lc)
                 if not np.isfinite(rn) or rn > 1e8 * max(fref, floor, 1e-300):
                     break
-                if rn <= max(tol * fref, floor) and (dn <= increment_tol or rn == 0.0):
+                if rn <= max(tol * fref, floor) and (
+                        rn == 0.0 or dn <= max(increment_tol * total, dfloor)):
                     ok = True
                     break
                 if it == max_iter:
                     break
                 try:
-                    d = spla.spsolve(K[free][:, free].tocsc(), r)
+                    d = spla.spsolve(Kff.tocsc(), r)
                 except (spla.MatrixRankWarning, RuntimeError):
                     break
                 if not np.isfinite(d).all():
@@ -518,6 +528,8 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
                 Rt = rotation_update(Rt, full[:, 3:])
                 dn = float(np.sqrt(np.sum(full[:, :3] ** 2) / Lc**2 + np.sum(full[:, 3:] ** 2)))
                 incs.append(dn)
+                spin = rotation_vector(Rt @ np.swapaxes(R, 1, 2))
+                total = float(np.sqrt(np.sum((xt - x) ** 2) / Lc**2 + np.sum(spin ** 2)))
         if ok:
             x, R, lam = xt, Rt, target
             history.append(IncrementRecord(lam, x.copy(), R.copy(), norms, incs))

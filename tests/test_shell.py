@@ -367,6 +367,61 @@ def test_sze_end_shear_iterations(end_shear):
     assert max(len(rec.residual_norms) for rec in res.history) <= 10
 
 
+def _large_twist_error(nx, ny, n_steps=10):
+    """Strip L = 4, W = 0.2, h = 0.01, nu = 0 twisted to ~180 deg by a dead end torque.
+
+    Reference: Saint-Venant torsion plus the trapeze (Wagner) effect of a thin strip
+    free to shorten, T = G J tau + E h W^5 tau^3 / 360, at tau = 0.8 rad/m
+    (tau W / 2 = 0.08: strains stay ~3e-3). Returns the relative error of the twist
+    rate between x = 0.3 L and 0.7 L at full load and after the first increment (10 %).
+    """
+    L, W, h, E = 4.0, 0.2, 0.01, 1.0e6
+    GJ = 0.5 * E * W * h**3 / 3
+    c3 = E * h * W**5 / 360
+    tau = 0.8
+    m, fixed, tip, wts = clamped_strip(L, W, nx, ny)
+    loads = np.zeros((len(m.nodes), 6))
+    loads[:, 3] = (GJ * tau + c3 * tau**3) * wts
+    res = solve_static(m.nodes, m.triangles, E, 0.0, h, fixed, loads, n_steps=n_steps)
+    X = m.nodes
+    xs = np.unique(X[:, 0])
+    errors, twists = [], []
+    for rec in (res.history[-1], res.history[0]):
+        psi = []
+        for xv in xs:
+            sel = np.flatnonzero(np.isclose(X[:, 0], xv))
+            o = sel[np.argsort(X[sel, 1])]
+            d = rec.positions[o[-1]] - rec.positions[o[0]]
+            psi.append(np.arctan2(d[2], d[1]))
+        psi = np.unwrap(psi)
+        mid = (xs > 0.3 * L - 1e-9) & (xs < 0.7 * L + 1e-9)
+        rate = np.polyfit(xs[mid], psi[mid], 1)[0]
+        T = rec.load_factor * (GJ * tau + c3 * tau**3)
+        t_ex = np.roots([c3, 0.0, GJ, -T])
+        t_ex = t_ex[np.abs(t_ex.imag) < 1e-12].real.max()
+        errors.append(rate / t_ex - 1.0)
+        twists.append(np.degrees(psi[-1]))
+    return errors, twists[0]
+
+
+def test_large_twist_trapeze_effect():
+    """Meshes 20 x 2 and 40 x 4: error of the large-twist rate falls with refinement
+    (first order: membrane strains of the helicoid on flat facets); small twist exact."""
+    (e_coarse, e0_coarse), _ = _large_twist_error(20, 2)
+    (e_fine, e0_fine), _ = _large_twist_error(40, 4)
+    assert abs(e0_coarse) < 1e-2 and abs(e0_fine) < 5e-3
+    assert abs(e_fine) < 0.06
+    assert abs(e_fine) < 0.75 * abs(e_coarse)
+
+
+@pytest.mark.slow
+def test_large_twist_trapeze_effect_fine_mesh():
+    """Mesh 80 x 8: within 1.5 % of the trapeze formula at 180 deg of twist."""
+    (e, e0), twist = _large_twist_error(80, 8)
+    assert abs(e) < 0.015
+    assert twist == pytest.approx(180.0, abs=5.0)
+
+
 # --------------------------------------------------------------------------- MacNeal-Harder
 
 @pytest.mark.parametrize("direction, reference", [(1, 1.754e-3), (2, 5.424e-3)])
