@@ -684,8 +684,8 @@ def _cmd_simulate(args, parser):
     plot_note = None
     if args.plot is not None:
         from .plotting import plot_run
-        x_tw, theta_tw = sim.twist_profile()
         try:
+            x_tw, theta_tw = sim.twist_profile()
             plot_run(args.plot, t=t, centroid=c, period_speeds=speeds,
                      speed_scale=p.speed_scale, twist_x=x_tw, twist_theta=theta_tw,
                      positions=sim.positions, triangles=sim.mesh.triangles,
