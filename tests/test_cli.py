@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 import pytest
 
-from swimmer_fmu import cli, solver
+from swimmer_fmu import cli
 from swimmer_fmu.cli import main
 from swimmer_fmu.mesh import film_mesh
 from swimmer_fmu.params import SwimmerParameters
@@ -29,6 +29,13 @@ from swimmer_fmu.params import SwimmerParameters
 CSV_HEADER = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
               "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
 TINY = ["--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "1", "--quiet"]
+
+
+def _solver():
+    """swimmer_fmu.solver, imported when a test needs it (info/resistance/help do not)."""
+    import importlib
+
+    return importlib.import_module("swimmer_fmu.solver")
 
 
 def read_csv(path):
@@ -109,7 +116,7 @@ class FakeSwimmer:
         dt = duration / n
         for _ in range(n):
             if self.fail_after is not None and self._steps >= self.fail_after:
-                raise solver.SwimmerConvergenceError(
+                raise _solver().SwimmerConvergenceError(
                     f"Newton did not converge at t = {self.time:.6g} s (fake)", self.time, dt)
             if self.warn:
                 warnings.warn(f"ill-conditioned matrix, rcond = {1e-17 * (1 + self._steps)}",
@@ -135,13 +142,13 @@ class FakeSwimmer:
         c = np.array([r[1] for r in rows])
         speeds = np.diff(c[::spp, 0]) / (spp * self.dt)
         z = np.zeros_like(c)
-        return solver.SimulationResult(t, c, z, z, np.zeros_like(t), np.zeros_like(t),
+        return _solver().SimulationResult(t, c, z, z, np.zeros_like(t), np.zeros_like(t),
                                        spp * self.dt, speeds)
 
 
 @pytest.fixture
 def fake(monkeypatch):
-    monkeypatch.setattr(solver, "Swimmer", FakeSwimmer)
+    monkeypatch.setattr(_solver(), "Swimmer", FakeSwimmer)
     monkeypatch.setattr(FakeSwimmer, "fail_after", None)
     monkeypatch.setattr(FakeSwimmer, "warn", False)
     return FakeSwimmer
@@ -213,7 +220,7 @@ def test_module_entry_point_runs():
     (["simulate", "--out", "/no/such/dir/run.csv"], "/no/such/dir"),
     (["simulate", "--plot", "run.xyz"], "'xyz'"),
 ])
-def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys, fake):
+def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error:" in err and needle in err, err
@@ -477,6 +484,7 @@ def test_simulate_real_solver_tiny(tmp_path, capsys):
 
 def test_simulate_real_solver_failure_keeps_partial_csv(tmp_path, capsys, monkeypatch):
     """A forced SwimmerConvergenceError after some real steps: partial CSV, exit 1."""
+    solver = _solver()
     real_advance = solver.Swimmer.advance
     calls = {"n": 0}
 
