@@ -11,7 +11,8 @@ Subcommands
 ``resistance``
     The 6 x 6 rigid-body resistance matrix of the flat film about its centroid
     (Stokes single layer), as a labelled table with units, the drags on their
-    own and normalized.
+    own and normalized; ``--refine K`` adds a mesh-convergence table (observed
+    order, Richardson estimate, error of the requested mesh).
 ``info``
     The parameter summary and the dimensionless groups, without running.
 
@@ -20,7 +21,9 @@ error (bad option or value; the message names it), 130 interrupted (partial
 results written).
 
 Only the public API is called (``SwimmerParameters``, ``Swimmer``,
-``film_mesh``, ``resistance_matrix``); no physics lives here. The heavy modules
+``SimulationResult``, ``film_mesh``, ``resistance_matrix``); no physics lives
+here. (``resistance`` is the one command that reaches past ``solver`` and
+``params``, to ``mesh`` and ``stokes``: it has no swimmer to ask.) The heavy modules
 (numpy, the solver, matplotlib) are imported when a subcommand needs them, so
 ``--help`` and ``info`` stay fast.
 """
