@@ -318,20 +318,131 @@ def allman_stiffness(xy, D, G_h, drilling):
     return K
 
 
-def local_stiffness(xy, E_mod, nu, h, drilling):
+def opt_membrane_stiffness(xy, D, beta0, alpha_b=1.5):
+    """Felippa's optimal ANDES membrane triangle with drilling freedoms (OPT), (E, 9, 9).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (E, 3, 2)
+        Local in-plane node coordinates, m (counter-clockwise).
+    D : ndarray, shape (3, 3)
+        Membrane rigidity (plane-stress matrix times h), N/m.
+    beta0 : float
+        Scaling of the higher-order stiffness; optimal ``(1 - 4 nu^2) / 2`` for
+        an isotropic material (kept >= 0.01).
+    alpha_b : float
+        Lumping factor of the basic stiffness (3/2 for OPT).
+
+    Returns
+    -------
+    ndarray, shape (E, 9, 9)
+        Stiffness for DOFs ``[u, v, rz]`` per node.
+
+    Notes
+    -----
+    C. A. Felippa, "A study of optimal membrane triangles with drilling
+    freedoms", CMAME 192 (2003) 2125-2168: ``K = K_b + K_h``. The basic part
+    lumps a constant stress to the nodes with Allman-type edge displacements
+    (factor alpha_b); the higher-order part acts on the deviatoric corner
+    rotations ``rz_i - omega_0`` (omega_0 the constant-strain rotation) through
+    the natural-strain template (beta_1..9 = 1, 2, 1, 0, 1, -1, -1, -1, -2),
+    integrated at the edge midpoints. Rigid motions and constant strain give
+    zero higher-order energy: the patch test holds, the rank is 6, no
+    zero-energy drilling mode remains.
+    """
+    x, y = xy[..., 0], xy[..., 1]
+    x12, x21 = x[:, 0] - x[:, 1], x[:, 1] - x[:, 0]
+    x13, x31 = x[:, 0] - x[:, 2], x[:, 2] - x[:, 0]
+    x23, x32 = x[:, 1] - x[:, 2], x[:, 2] - x[:, 1]
+    y12, y21 = y[:, 0] - y[:, 1], y[:, 1] - y[:, 0]
+    y13, y31 = y[:, 0] - y[:, 2], y[:, 2] - y[:, 0]
+    y23, y32 = y[:, 1] - y[:, 2], y[:, 2] - y[:, 1]
+    area = 0.5 * (y21 * x13 - x21 * y13)
+    E = xy.shape[0]
+    z = np.zeros(E)
+    a6 = alpha_b / 6.0
+    # basic stiffness: lumping matrix (rows: u, v, rz of the nodes; cols: sxx, syy, sxy)
+    Lm = np.stack([
+        np.stack([y23, z, x32], -1),
+        np.stack([z, x32, y23], -1),
+        np.stack([a6 * y23 * (y13 - y21), a6 * x32 * (x31 - x12),
+                  2 * a6 * (x31 * y13 - x12 * y21)], -1),
+        np.stack([y31, z, x13], -1),
+        np.stack([z, x13, y31], -1),
+        np.stack([a6 * y31 * (y21 - y32), a6 * x13 * (x12 - x23),
+                  2 * a6 * (x12 * y21 - x23 * y32)], -1),
+        np.stack([y12, z, x21], -1),
+        np.stack([z, x21, y12], -1),
+        np.stack([a6 * y12 * (y32 - y13), a6 * x21 * (x23 - x31),
+                  2 * a6 * (x23 * y32 - x31 * y13)], -1),
+    ], 1)                                                    # (E, 9, 3)
+    Kb = np.einsum("eik,kl,ejl->eij", Lm, D, Lm) / (4.0 * area)[:, None, None]
+    # deviatoric corner rotations: rz_i - omega_0 (3 x 9)
+    T = np.zeros((E, 3, 9))
+    cols_u = np.stack([x32, y32, z, x13, y13, z, x21, y21, z], -1) / (4.0 * area)[:, None]
+    T[:] = cols_u[:, None, :]
+    for i in range(3):
+        T[:, i, 3 * i + 2] = 1.0
+    # natural strains along the sides 21, 32, 13 -> Cartesian strains
+    l21 = x21**2 + y21**2
+    l32 = x32**2 + y32**2
+    l13 = x13**2 + y13**2
+    Te = np.stack([
+        np.stack([y23 * y13 * l21, y31 * y21 * l32, y12 * y32 * l13], -1),
+        np.stack([x23 * x13 * l21, x31 * x21 * l32, x12 * x32 * l13], -1),
+        np.stack([(y23 * x31 + x32 * y13) * l21, (y31 * x12 + x13 * y21) * l32,
+                  (y12 * x23 + x21 * y32) * l13], -1),
+    ], 1) / (4.0 * area**2)[:, None, None]                  # (E, 3, 3)
+    b = np.array([1.0, 2.0, 1.0, 0.0, 1.0, -1.0, -1.0, -1.0, -2.0])   # beta_1..9
+    inv_l = np.stack([1.0 / l21, 1.0 / l32, 1.0 / l13], -1)[:, :, None]  # rows scaled
+    pattern = [np.array([[b[0], b[1], b[2]], [b[3], b[4], b[5]], [b[6], b[7], b[8]]]),
+               np.array([[b[8], b[6], b[7]], [b[2], b[0], b[1]], [b[5], b[3], b[4]]]),
+               np.array([[b[4], b[5], b[3]], [b[7], b[8], b[6]], [b[1], b[2], b[0]]])]
+    Q = [(2.0 * area / 3.0)[:, None, None] * inv_l * p for p in pattern]   # corners
+    Dn = np.einsum("eki,kl,elj->eij", Te, D, Te)            # natural rigidity
+    Kt = np.zeros((E, 3, 3))
+    for qa, qb in ((0, 1), (1, 2), (2, 0)):                  # edge midpoints
+        Qm = 0.5 * (Q[qa] + Q[qb])
+        Kt += np.einsum("eki,ekl,elj->eij", Qm, Dn, Qm)
+    Kt *= (0.75 * beta0 * area)[:, None, None]
+    Kh = np.einsum("eki,ekl,elj->eij", T, Kt, T)
+    return Kb + Kh
+
+
+def local_stiffness(xy, E_mod, nu, h, drilling, membrane="opt"):
     """Local 18 x 18 stiffness (E, 18, 18) of flat triangles, DOFs ``[u, v, w, rx, ry, rz]``.
 
     Parameters
     ----------
     xy : ndarray, shape (E, 3, 2)
-        Local node coordinates, m. E_mod (Pa), nu (-), h (m), drilling (-) as in
-        :func:`allman_stiffness`.
+        Local node coordinates, m.
+    E_mod, nu, h : float
+        Young's modulus (Pa), Poisson's ratio, thickness (m).
+    drilling : float
+        Drilling penalty factor alpha >= 0 (dimensionless): adds
+        ``alpha G h A (mean(rz) - omega)^2 / 2``, omega the element's in-plane
+        rotation. Needed (> 0) for ``membrane='allman'``; optional for 'opt'.
+    membrane : {'opt', 'allman'}
+        Felippa's optimal ANDES membrane (:func:`opt_membrane_stiffness`) or
+        Allman's triangle (:func:`allman_stiffness`).
     """
     Dm = E_mod * h / (1.0 - nu * nu) * np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0],
                                                 [0.0, 0.0, 0.5 * (1.0 - nu)]])
     Db = Dm * h * h / 12.0
     G_h = E_mod * h / (2.0 * (1.0 + nu))
-    Km = allman_stiffness(xy, Dm, G_h, drilling)
+    if membrane == "allman":
+        Km = allman_stiffness(xy, Dm, G_h, drilling)
+    elif membrane == "opt":
+        Km = opt_membrane_stiffness(xy, Dm, max(0.5 * (1.0 - 4.0 * nu * nu), 0.01))
+        if drilling > 0.0:
+            area, grad = _area_gradients(xy)
+            q = np.zeros((xy.shape[0], 9))
+            q[:, 2::3] = 1.0 / 3.0
+            q[:, 1::3] -= 0.5 * grad[..., 0]                 # - v,x / 2
+            q[:, 0::3] += 0.5 * grad[..., 1]                 # + u,y / 2
+            Km = Km + (drilling * G_h * area)[:, None, None] * np.einsum("ei,ej->eij", q, q)
+    else:
+        raise ValueError(f"membrane must be 'opt' or 'allman', got {membrane!r}")
     Kb = dkt_stiffness(xy, Db)
     E = xy.shape[0]
     K = np.zeros((E, 3, 6, 3, 6))

@@ -1,19 +1,22 @@
 """Flat 3-node shell triangles for large rotations and small strains.
 
-Element: DKT bending (Batoz, Bathe & Ho 1980) plus the Allman (1984) membrane
-triangle with vertex (drilling) rotations, isotropic linear elastic in the element
-frame, thickness h. Large rotations: element-independent corotational formulation
-(EICR; Rankin & Nour-Omid 1988, Felippa & Haugen 2005): each element carries a
-frame that follows its nodes (e1 along side 1-2, e3 normal); the local
-deformational displacements and rotations measured in that frame are small, and
-the local linear element acts on them. Nodal rotations are rotation matrices
-updated multiplicatively by spatial spins, ``R_new = expm(skew(dtheta)) @ R``
-(:func:`rotation_update`), so any number of full turns is exact.
+Element: DKT bending (Batoz, Bathe & Ho 1980) plus a membrane triangle with
+vertex (drilling) rotations: Felippa's optimal ANDES membrane "OPT" (Felippa
+2003, default) or Allman's (1984) triangle (``membrane='allman'``); isotropic
+linear elastic in the element frame, thickness h. Large rotations:
+element-independent corotational formulation (EICR; Rankin & Nour-Omid 1988,
+Felippa & Haugen 2005): each element carries a frame that follows its nodes (e1
+along side 1-2, e3 normal); the local deformational displacements and rotations
+measured in that frame are small, and the local linear element acts on them.
+Nodal rotations are rotation matrices updated multiplicatively by spatial spins,
+``R_new = expm(skew(dtheta)) @ R`` (:func:`rotation_update`), so any number of
+full turns is exact.
 
 Internal force and tangent
     ``f_int`` (6N,) is the exact gradient of the strain energy with respect to the
     nodal translations and spatial spins, in global axes: node-major
-    ``[fx, fy, fz, mx, my, mz]`` (N, N m). Equilibrium reads ``f_int = f_ext``.
+    ``[fx, fy, fz, mx, my, mz]`` (N, N m), the force the deformed structure
+    exerts back on its nodes; equilibrium reads ``f_int = f_ext``.
     ``K = d f_int / d[du, dtheta]`` (6N, 6N), obtained exactly (to round-off) by
     complex-step differentiation of the vectorized element force with respect
     to its 18 DOF perturbations (translations and spins
@@ -21,15 +24,19 @@ Internal force and tangent
     stiffness and is not symmetric away from equilibrium (spin parametrization).
 
 Drilling
-    The Allman membrane has one zero-energy mode per element (equal vertex
-    rotations); it is removed by the penalty ``alpha G h A (mean(rz) -
-    omega_c)^2 / 2``, omega_c the element's in-plane rotation at its centroid.
-    Default ``alpha = DEFAULT_DRILLING = 1e-3``: the penalty vanishes for rigid
-    motion and constant strain (patch test intact), is small enough not to lock
-    (MacNeal-Harder twisted beam, 24 x 4 mesh: tip deflections change by 0.05 %
-    from alpha = 1e-4 to 1e-3, 0.2 % up to 1e-2, 0.4 % at alpha = 1; flat
-    plates decouple it from bending altogether) and large enough that a free
-    film's tangent has exactly the six rigid-body modes as null space.
+    OPT's drilling stiffness is its higher-order energy on the corner rotations
+    relative to the element's constant-strain rotation, scaled by Felippa's
+    optimal ``beta0 = (1 - 4 nu^2) / 2`` (>= 0.01): no zero-energy mode, no
+    penalty, exact in-plane bending of rectangular meshes, no locking (a 10 x 1
+    strip under an in-plane tip load is within 0.4 % of Timoshenko beam theory,
+    where Allman's element is 27 % too stiff). The optional extra penalty
+    ``alpha G h A (mean(rz) - omega)^2 / 2`` (``drilling=alpha``, omega the
+    element's in-plane rotation) defaults to 0 for OPT. Allman's element has a
+    zero-energy mode of equal vertex rotations and needs it: default
+    ``alpha = 1e-3`` (MacNeal-Harder, 24 x 4: deflections change by 0.05 % from
+    alpha = 1e-4 to 1e-3 and 0.4 % at alpha = 1). Both vanish for rigid motion
+    and constant strain (patch test), and a free film's tangent keeps exactly the
+    six rigid-body modes as null space.
 
 This module imports at most :mod:`swimmer_fmu.mesh` from the package.
 """
@@ -59,7 +66,7 @@ __all__ = [
     "skew",
 ]
 
-DEFAULT_DRILLING = 1e-3
+DEFAULT_DRILLING = {"opt": 0.0, "allman": 1e-3}
 _CHUNK = 256          # elements per complex-step batch (bounds the complex-step work arrays)
 
 skew = _el.skew
@@ -124,8 +131,12 @@ class ShellModel:
         Poisson's ratio, in (-1, 0.5).
     h : float
         Thickness, m (> 0).
-    drilling : float
-        Drilling penalty factor alpha (> 0), dimensionless; see the module notes.
+    drilling : float or None
+        Extra drilling penalty factor alpha (dimensionless, >= 0; > 0 for
+        Allman); None takes ``DEFAULT_DRILLING[membrane]`` (0 for OPT, 1e-3 for
+        Allman). See the module notes.
+    membrane : {'opt', 'allman'}
+        Membrane triangle: Felippa's optimal ANDES element (default) or Allman's.
 
     Attributes
     ----------
@@ -136,8 +147,12 @@ class ShellModel:
         Linear element stiffness in the reference element frames.
     """
 
-    def __init__(self, nodes, triangles, E, nu, h, drilling=DEFAULT_DRILLING):
+    def __init__(self, nodes, triangles, E, nu, h, drilling=None, *,
+                 membrane="opt"):
         nodes, tri = validate_surface(nodes, triangles)
+        if membrane not in ("opt", "allman"):
+            raise ValueError(f"membrane must be 'opt' or 'allman', got {membrane!r}")
+        self.membrane = membrane
         self.E = _positive("E (Young's modulus, Pa)", E)
         try:
             nu_f = float(nu)
@@ -148,8 +163,18 @@ class ShellModel:
             raise ValueError(f"nu (Poisson's ratio) must lie in (-1, 0.5), got {nu!r}")
         self.nu = nu_f
         self.h = _positive("h (thickness, m)", h)
-        self.drilling = _positive("drilling (penalty factor)", drilling,
-                                  "a positive finite number (typically 1e-4 .. 1e-1)")
+        if drilling is None:
+            drilling = DEFAULT_DRILLING[membrane]
+        try:
+            dr = float(drilling)
+        except (TypeError, ValueError):
+            dr = float("nan")
+        if not math.isfinite(dr) or dr < 0.0 or (membrane == "allman" and dr == 0.0):
+            allowed = "> 0" if membrane == "allman" else ">= 0"
+            raise ValueError(f"drilling (penalty factor) must be a finite number {allowed} "
+                             f"for membrane={membrane!r} (typically 1e-4 .. 1e-2), "
+                             f"got {drilling!r}")
+        self.drilling = dr
         self.nodes = nodes
         self.triangles = tri
         self.n_nodes = nodes.shape[0]
@@ -159,7 +184,7 @@ class ShellModel:
         self._R0 = _el.element_frame(x)
         self._X0 = (x - x.mean(axis=1, keepdims=True)) @ self._R0
         self.local_stiffness = _el.local_stiffness(self._X0[..., :2], self.E, self.nu,
-                                                   self.h, self.drilling)
+                                                   self.h, self.drilling, self.membrane)
         span = nodes.max(axis=0) - nodes.min(axis=0)
         self.length_scale = float(np.sqrt(np.sum(span * span)))
         # DOF maps and the CSR pattern, computed once
@@ -404,7 +429,7 @@ def _check_supports(model, fixed):
 
 
 def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
-                 drilling=DEFAULT_DRILLING, tol=1e-8, increment_tol=1e-8, max_iter=25,
+                 drilling=None, membrane="opt", tol=1e-8, increment_tol=1e-8, max_iter=25,
                  max_cuts=8):
     """Static equilibrium under dead nodal loads, Newton with load incrementation.
 
@@ -424,8 +449,9 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
     n_steps : int
         Number of equal load increments (>= 1). An increment whose Newton
         iteration fails is halved, up to ``max_cuts`` times in a row.
-    drilling : float
-        Drilling penalty factor (see :mod:`swimmer_fmu.shell`).
+    drilling : float or None
+        Extra drilling penalty factor; membrane : {'opt', 'allman'}
+        (see :class:`ShellModel`).
     tol : float
         Residual criterion: ``||r_free|| <= tol * ||lambda loads||`` (moments
         divided by Lc, the mesh size), or the residual's round-off level
@@ -452,7 +478,7 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
         Newton failed after ``max_cuts`` cuts; ``.result`` holds the last
         converged state.
     """
-    model = ShellModel(nodes, triangles, E, nu, h, drilling=drilling)
+    model = ShellModel(nodes, triangles, E, nu, h, drilling=drilling, membrane=membrane)
     fixed, loads = _check_fixed_loads(model, fixed, loads)
     N = model.n_nodes
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
@@ -483,7 +509,9 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
         return StaticResult(x.copy(), R.copy(), list(history), lmb, x - model.nodes)
 
     while lam < 1.0 - 1e-12:
-        target = min(1.0, lam + dlam)
+        # never step over a nominal level (k / n_steps): history keeps them all
+        level = min(n_steps, math.floor(lam / nominal + 1e-9) + 1) * nominal
+        target = min(1.0, lam + dlam, level)
         k = round(target / nominal)
         if abs(target - k * nominal) < 1e-9 * nominal:
             target = min(1.0, k * nominal)       # keep nominal load levels exact

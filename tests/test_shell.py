@@ -163,15 +163,16 @@ def test_rigid_motion_ten_full_turns_gives_zero_force():
     assert np.abs(K @ model.rigid_modes()).max() < 1e-9 * np.abs(K).max()
 
 
+@pytest.mark.parametrize("membrane", ["opt", "allman"])
 @pytest.mark.parametrize("curved", [False, True])
-def test_free_film_has_exactly_six_zero_energy_modes(curved):
+def test_free_film_has_exactly_six_zero_energy_modes(curved, membrane):
     """Unsupported film: the reference tangent is symmetric with exactly the 6 rigid modes
     as null space (the drilling penalty removes Allman's spurious modes)."""
     m = film_mesh(5.0, 1.0, 5, 2)
     X = m.nodes.copy()
     if curved:
         X[:, 2] = 0.2 * np.sin(X[:, 0]) * X[:, 1]
-    model = ShellModel(X, m.triangles, 1e3, 0.3, 0.05)
+    model = ShellModel(X, m.triangles, 1e3, 0.3, 0.05, membrane=membrane)
     _, K = model.forces(X, np.broadcast_to(np.eye(3), (model.n_nodes, 3, 3)))
     K = K.toarray()
     assert np.abs(K - K.T).max() < 1e-12 * np.abs(K).max()
@@ -183,10 +184,11 @@ def test_free_film_has_exactly_six_zero_energy_modes(curved):
 
 # --------------------------------------------------------------------------- patch tests
 
-def test_membrane_patch_test_irregular_mesh():
+@pytest.mark.parametrize("membrane", ["opt", "allman"])
+def test_membrane_patch_test_irregular_mesh(membrane):
     """u = a + G X (G with strain and rotation), rz = (G21 - G12) / 2: exact at interior nodes."""
     X, tri, boundary = irregular_square()
-    model = ShellModel(X, tri, 2e5, 0.3, 0.01)
+    model = ShellModel(X, tri, 2e5, 0.3, 0.01, membrane=membrane)
     Gm = np.array([[1.0e-3, -4.0e-4], [7.0e-4, -5.0e-4]])
     exact = np.zeros((len(X), 6))
     exact[:, :2] = np.array([1e-4, -2e-4]) + X[:, :2] @ Gm.T
@@ -252,6 +254,19 @@ def test_linear_cantilever_tip_force_converges_second_order():
     order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert errs[-1] < 1e-4
     assert 1.8 < order < 2.3, (errs, order)
+
+
+def test_linear_cantilever_in_plane_load_no_membrane_locking():
+    """In-plane tip load on a 10 x 1 strip (one element across): the OPT membrane is
+    within 0.5 % of Timoshenko theory v = P L^3 / (3 E I_z) + P L / (k G A), k = 5/6."""
+    L, W, h, E = 10.0, 1.0, 0.1, 1.2e6
+    m, fixed, tip, wts = clamped_strip(L, W, 10, 1)
+    model = ShellModel(m.nodes, m.triangles, E, 0.0, h)
+    loads = np.zeros((model.n_nodes, 6))
+    loads[:, 1] = wts
+    d = model.solve_linear(fixed, loads)
+    exact = L**3 / (3 * E * h * W**3 / 12) + L / (5 / 6 * 0.5 * E * W * h)
+    assert d[tip, 1].mean() == pytest.approx(exact, rel=5e-3)
 
 
 def test_linear_torsion_thin_strip():
@@ -342,7 +357,8 @@ def test_newton_converges_quadratically():
 
     In the asymptotic range the Newton corrections e_k satisfy e_{k+1} <= C e_k^2
     (C = 100 in the scaled norm sqrt(|du|^2 / Lc^2 + |dtheta|^2)) and the last
-    log-ratio log e_{k+1} / log e_k is ~2; the residual falls to round-off.
+    log-ratio log e_{k+1} / log e_k is ~2 (> 1.7: 2 + log C / log e_k); the
+    residual falls to round-off.
     """
     L, W, h, E = 10.0, 1.0, 1.0, 1.2e6
     EI = E * W * h**3 / 12
@@ -356,7 +372,7 @@ def test_newton_converges_quadratically():
         tail = e[np.argmax(e < 1e-2):]
         assert len(tail) >= 3
         assert np.all(tail[1:] <= 100.0 * tail[:-1] ** 2), e
-        assert np.log(tail[-1]) / np.log(tail[-2]) > 1.8, e
+        assert np.log(tail[-1]) / np.log(tail[-2]) > 1.7, e
         r = np.array(rec.residual_norms) / rec.residual_norms[0]
         assert r[-1] < 1e-10
     # the Sze end-shear run (L/h = 100) converges in a few iterations per increment too
@@ -405,20 +421,24 @@ def _large_twist_error(nx, ny, n_steps=10):
 
 
 def test_large_twist_trapeze_effect():
-    """Meshes 20 x 2 and 40 x 4: error of the large-twist rate falls with refinement
-    (first order: membrane strains of the helicoid on flat facets); small twist exact."""
-    (e_coarse, e0_coarse), _ = _large_twist_error(20, 2)
+    """Meshes 20 x 2 and 40 x 4: twist rate at ~180 deg within 2 % and 1 % of the
+    trapeze formula, error falling with refinement (measured: -1.1 %, +0.36 %; the
+    Allman membrane gives -15 %, -4.3 %: the membrane strains of the helicoid need
+    a membrane that bends in plane without locking)."""
+    (e_coarse, e0_coarse), twist = _large_twist_error(20, 2)
     (e_fine, e0_fine), _ = _large_twist_error(40, 4)
-    assert abs(e0_coarse) < 1e-2 and abs(e0_fine) < 5e-3
-    assert abs(e_fine) < 0.06
+    assert abs(e0_coarse) < 2e-3 and abs(e0_fine) < 2e-3
+    assert abs(e_coarse) < 0.02
+    assert abs(e_fine) < 0.01
     assert abs(e_fine) < 0.75 * abs(e_coarse)
+    assert twist == pytest.approx(180.0, abs=5.0)
 
 
 @pytest.mark.slow
 def test_large_twist_trapeze_effect_fine_mesh():
-    """Mesh 80 x 8: within 1.5 % of the trapeze formula at 180 deg of twist."""
+    """Mesh 80 x 8: within 0.5 % of the trapeze formula at 180 deg of twist."""
     (e, e0), twist = _large_twist_error(80, 8)
-    assert abs(e) < 0.015
+    assert abs(e) < 0.005
     assert twist == pytest.approx(180.0, abs=5.0)
 
 
@@ -456,18 +476,19 @@ def _small():
 
 @pytest.mark.parametrize("kw, match", [
     (dict(E=0.0), "E"), (dict(E=-1.0), "E"), (dict(nu=0.5), "nu"), (dict(nu=-1.0), "nu"),
-    (dict(h=0.0), "h"), (dict(h=float("nan")), "h"), (dict(drilling=0.0), "drilling"),
+    (dict(h=0.0), "h"), (dict(h=float("nan")), "h"), (dict(drilling=-1e-3), "drilling"),
+    (dict(drilling=0.0, membrane="allman"), "drilling"), (dict(membrane="cst"), "membrane"),
 ])
 def test_bad_material(kw, match):
     m, fixed, loads = _small()
     args = dict(E=1e6, nu=0.3, h=0.01)
     args.update(kw)
-    drilling = args.pop("drilling", 1e-3)
+    opts = {k: args.pop(k) for k in ("drilling", "membrane") if k in args}
     with pytest.raises(ValueError, match=match):
-        ShellModel(m.nodes, m.triangles, drilling=drilling, **args)
+        ShellModel(m.nodes, m.triangles, **args, **opts)
     with pytest.raises(ValueError, match=match):
         solve_static(m.nodes, m.triangles, args["E"], args["nu"], args["h"], fixed, loads,
-                     drilling=drilling)
+                     **opts)
 
 
 def test_bad_shapes_and_loads():
