@@ -38,6 +38,23 @@ Drilling
     and constant strain (patch test), and a free film's tangent keeps exactly the
     six rigid-body modes as null space.
 
+Examples
+--------
+Roll a clamped strip into a full circle with a dead end moment (Sze et al. 2004):
+
+>>> import numpy as np
+>>> from swimmer_fmu.mesh import film_mesh
+>>> from swimmer_fmu.shell import solve_static
+>>> L, W, h, E = 12.0, 1.0, 0.1, 1.2e6
+>>> m = film_mesh(L, W, 24, 1)
+>>> fixed = np.zeros((len(m.nodes), 6), bool)
+>>> fixed[m.nodes[:, 0] == 0.0] = True
+>>> loads = np.zeros((len(m.nodes), 6))
+>>> loads[m.nodes[:, 0] == L, 4] = -0.5 * 2 * np.pi * (E * W * h**3 / 12) / L
+>>> res = solve_static(m.nodes, m.triangles, E, 0.0, h, fixed, loads, n_steps=20)
+>>> bool(np.abs(res.positions[m.nodes[:, 0] == L][:, [0, 2]]).max() < 1e-3)
+True
+
 This module imports at most :mod:`swimmer_fmu.mesh` from the package.
 """
 

@@ -549,3 +549,11 @@ def test_convergence_error_carries_last_state():
 def test_skew():
     a, b = np.array([1.0, 2.0, 3.0]), np.array([-1.0, 0.5, 2.0])
     assert np.allclose(skew(a) @ b, np.cross(a, b))
+
+
+def test_module_docstring_example():
+    import doctest
+
+    import swimmer_fmu.shell as shell
+    result = doctest.testmod(shell)
+    assert result.attempted > 0 and result.failed == 0
