@@ -204,7 +204,7 @@ class SwimmerParameters:
     steps_per_period: int = 32
     newton_tol: float = 1e-8
     max_newton_iterations: int = 25
-    max_step_cuts: int = 6
+    max_step_cuts: int = 20
 
     def __post_init__(self):
         if self.design not in DESIGNS:

@@ -1,0 +1,171 @@
+"""Magnetic body couples on the magnetized part of the film, and their stiffness.
+
+A magnetized volume carries a remanent magnetization ``M_ref`` (A/m) fixed in
+the material. In the deformed film it is carried along by the material
+rotation: ``M = R M_ref``. In a homogeneous field ``B`` (T) it feels no net
+force, only a body couple per unit volume ``N = M x B`` (N m / m^3), so a
+volume ``V`` feels the couple ``V (R M_ref) x B`` (interaction between magnetic
+domains is neglected, as in the paper).
+
+Discretization
+--------------
+The material rotation of a flat triangle is the rotation of its frame
+``E = [e1, e2, n]`` (``e1`` along the edge 0 -> 1, ``n`` the unit normal,
+``e2 = n x e1``) from the reference to the current configuration,
+``R_e = E E_ref^T`` (exact for rigid motions; off by O(strain) otherwise, and
+the strains are small). Writing ``m_e = V_e E_ref^T M_e`` (the element's moment
+in its own frame, A m^2, constant), the couple derives from the potential
+
+    Pi(x) = - sum_e B . (E_e(x) m_e)
+
+so the magnetic load is a set of nodal *forces* ``f = -dPi/dx`` (N, per
+node, summing to zero and with the resultant moment ``sum_e (R_e M_e V_e) x B``)
+acting on the translations: the couple turns the mid-surface itself. (Putting
+the couple on the nodal rotation DOFs instead lets the nodal triads spin
+against the element-scale bending stiffness with no drag at all, which breaks
+down when Mn is large.) The gradient is written in closed form; its
+derivative, the load stiffness ``d f / d x`` (9 x 9 per element, symmetric), is
+taken by complex-step differentiation of the closed-form gradient, exact to
+round-off. This module imports nothing else from the package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "skew",
+    "field_vector",
+    "element_frames",
+    "element_moments",
+    "reference_moments",
+    "magnetic_forces",
+    "magnetic_stiffness",
+]
+
+
+def skew(v):
+    """Cross-product matrices (..., 3, 3) of vectors (..., 3): ``skew(a) @ b = a x b``."""
+    v = np.asarray(v)
+    S = np.zeros(v.shape[:-1] + (3, 3), dtype=v.dtype)
+    S[..., 0, 1] = -v[..., 2]
+    S[..., 0, 2] = v[..., 1]
+    S[..., 1, 0] = v[..., 2]
+    S[..., 1, 2] = -v[..., 0]
+    S[..., 2, 0] = -v[..., 1]
+    S[..., 2, 1] = v[..., 0]
+    return S
+
+
+def field_vector(magnitude, phase):
+    """Field rotating about x: ``B (0, cos phase, sin phase)``, T; shape (3,)."""
+    return float(magnitude) * np.array([0.0, np.cos(phase), np.sin(phase)])
+
+
+def _norm(v):
+    # complex-step safe (no abs)
+    return np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+
+
+def _dot(a, b):
+    return np.sum(a * b, axis=-1, keepdims=True)
+
+
+def element_frames(xe):
+    """Element frames ``[e1, e2, n]`` as columns, (..., 3, 3), of triangles ``xe`` (..., 3, 3).
+
+    ``xe[..., k, :]`` is vertex k; ``e1`` is along edge 0 -> 1, ``n`` the unit normal.
+    """
+    a = xe[..., 1, :] - xe[..., 0, :]
+    b = xe[..., 2, :] - xe[..., 0, :]
+    e1 = a / _norm(a)
+    c = np.cross(a, b)
+    n = c / _norm(c)
+    e2 = np.cross(n, e1)
+    return np.stack([e1, e2, n], axis=-1)
+
+
+def reference_moments(nodes, triangles, volumes, magnetization):
+    """Element moments in the element frames, ``m_e = V_e E_ref^T M_e`` (E, 3), A m^2.
+
+    Parameters
+    ----------
+    nodes : (N, 3) reference positions, m
+    triangles : (E, 3) int
+    volumes : (E,) element volumes ``A_e h``, m^3
+    magnetization : (E, 3) reference magnetization, A/m
+    """
+    E = element_frames(np.asarray(nodes, float)[np.asarray(triangles)])
+    return np.einsum("eji,ej->ei", E, np.asarray(magnetization, float)) * \
+        np.asarray(volumes, float)[:, None]
+
+
+def element_moments(positions, triangles, moments_ref):
+    """Current magnetic moments ``R_e V_e M_e = E_e m_e`` (E, 3), A m^2."""
+    E = element_frames(np.asarray(positions, float)[np.asarray(triangles)])
+    return np.einsum("eij,ej->ei", E, moments_ref)
+
+
+def _element_forces(xe, m, B):
+    """Nodal magnetic forces ``-dPi/dx`` per element, (..., 3, 3) (vertex, component), N."""
+    a = xe[..., 1, :] - xe[..., 0, :]
+    b = xe[..., 2, :] - xe[..., 0, :]
+    la = _norm(a)
+    e1 = a / la
+    c = np.cross(a, b)
+    lc = _norm(c)
+    n = c / lc
+    Bv = np.broadcast_to(B, a.shape)
+    m1, m2, m3 = m[..., 0:1], m[..., 1:2], m[..., 2:3]
+    # projections of B normal to e1 and to n
+    p1B = (Bv - _dot(Bv, e1) * e1) / la
+    g = (Bv - _dot(Bv, n) * n) / lc
+    e1xB = np.cross(e1, Bv)
+    h = (e1xB - _dot(e1xB, n) * n) / lc
+    Bxn = np.cross(Bv, n)
+    p1Bxn = (Bxn - _dot(Bxn, e1) * e1) / la
+    # d(B . E m)/da and /db  (= -dPi/da, -dPi/db per unit moment)
+    ga = m1 * p1B + m2 * (np.cross(b, h) + p1Bxn) + m3 * np.cross(b, g)
+    gb = m2 * np.cross(h, a) + m3 * np.cross(g, a)
+    return np.stack([-(ga + gb), ga, gb], axis=-2)
+
+
+def magnetic_forces(positions, triangles, moments_ref, B):
+    """Nodal magnetic loads on the translations, (N, 3), N.
+
+    Parameters
+    ----------
+    positions : (N, 3) current nodal positions, m
+    triangles : (Em, 3) int, the magnetic triangles
+    moments_ref : (Em, 3) moments in the element frames (:func:`reference_moments`), A m^2
+    B : (3,) field, T
+    """
+    X = np.asarray(positions, float)
+    tri = np.asarray(triangles)
+    fe = _element_forces(X[tri], moments_ref, np.asarray(B, float))
+    f = np.zeros_like(X)
+    for k in range(3):
+        np.add.at(f, tri[:, k], fe[:, k])
+    return f
+
+
+def magnetic_stiffness(positions, triangles, moments_ref, B, step=1e-30):
+    """Element load stiffness ``d f_e / d x_e`` (Em, 9, 9), N/m.
+
+    Rows and columns are ordered (vertex, component). The magnetic load is
+    configuration dependent, so the tangent of the residual ``f_int - f_mag``
+    gets ``-`` these blocks. Complex-step differentiation (exact to round-off).
+    """
+    X = np.asarray(positions, float)
+    tri = np.asarray(triangles)
+    xe = X[tri]  # (Em, 3, 3)
+    L = np.sqrt(np.sum((xe[:, 1] - xe[:, 0]) ** 2, axis=1))[:, None, None]
+    h = step * L
+    pert = np.broadcast_to(xe, (9,) + xe.shape).astype(complex)
+    idx = np.arange(9)
+    pert = pert.copy()
+    pert[idx, :, idx // 3, idx % 3] += 1j * h[None, :, 0, 0]
+    fe = _element_forces(pert, np.asarray(moments_ref, float)[None],
+                         np.asarray(B, float))  # (9, Em, 3, 3)
+    K = (fe.imag / h[None]).reshape(9, -1, 9)  # (col, Em, row)
+    return np.transpose(K, (1, 2, 0))

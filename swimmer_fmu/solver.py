@@ -1,0 +1,536 @@
+"""The coupled swimmer: shell film + Stokes fluid + magnetic couples, implicit in time.
+
+Each time step ``t -> t + dt`` (DESIGN.md section 2, "Coupling"):
+
+1. the single-layer matrix ``Gf`` is formed on the configuration at the start of
+   the step and factorized once; the drag matrix ``D = Mt Gf^-1`` (3N, 3N)
+   maps nodal velocities to the nodal forces exerted on the fluid;
+2. the field phase is integrated, ``phi <- phi + s omega dt`` (never reset), and
+   the field at the end of the step is ``B (0, cos phi, sin phi)``;
+3. Newton iterations solve, for the translation increment ``u`` and the spatial
+   nodal spins, the backward-Euler balance
+
+       f_int(x0 + u, R) + A^T D (u / dt) - f_mag(R, B(t + dt)) = 0
+
+   with the full tangent ``K_shell + A^T D A / dt - K_mag`` (material,
+   geometric and load-dependent magnetic stiffness); rotations are updated
+   multiplicatively;
+4. a step whose Newton iteration fails is cut in halves, up to
+   ``max_step_cuts`` times; past that :class:`SwimmerConvergenceError` is raised
+   and the swimmer is left at its last converged state.
+
+The convergence test is scale-free: residual forces are weighted by the film
+length and compared with the bending-moment scale ``G h^3 W / L``, so two
+parameter sets with equal dimensionless groups take identical Newton paths.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time as _time
+from dataclasses import dataclass, field as dc_field
+
+import numpy as np
+import scipy.linalg as sla
+
+from . import magnetics
+from .mesh import film_mesh
+from .params import SwimmerParameters
+from .shell import ShellModel, rotation_update
+from .stokes import single_layer_matrix, traction_force_matrix
+
+__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError"]
+
+
+class SwimmerConvergenceError(RuntimeError):
+    """Newton failed on a time step even after the allowed step cuts.
+
+    Attributes
+    ----------
+    time : float
+        Time of the last converged state, s (the swimmer is left there).
+    dt : float
+        The smallest step tried, s.
+    """
+
+    def __init__(self, message, time, dt):
+        super().__init__(message)
+        self.time = time
+        self.dt = dt
+
+
+@dataclass
+class SwimmerState:
+    """Everything the time stepper needs to continue exactly (copied on get/set).
+
+    Attributes
+    ----------
+    time : float, s
+    phase : float
+        Field angle phi, rad (integrated, never reset).
+    field : float
+        Field magnitude currently applied, T.
+    direction : int
+        Rotation direction s in {-1, 0, +1}.
+    positions : (N, 3) float, m
+    rotations : (N, 3, 3) float
+    velocity : (3,) float
+        Centroid velocity over the last step, m/s.
+    steps : int
+        Number of converged time steps so far.
+    """
+
+    time: float
+    phase: float
+    field: float
+    direction: int
+    positions: np.ndarray
+    rotations: np.ndarray
+    velocity: np.ndarray
+    steps: int = 0
+
+    def copy(self):
+        return SwimmerState(float(self.time), float(self.phase), float(self.field),
+                            int(self.direction), np.array(self.positions, float, copy=True),
+                            np.array(self.rotations, float, copy=True),
+                            np.array(self.velocity, float, copy=True), int(self.steps))
+
+
+@dataclass
+class SimulationResult:
+    """Time series of a run, one row per time step (plus the initial state).
+
+    Attributes
+    ----------
+    t : (n,) s
+    centroid : (n, 3) m
+    velocity : (n, 3) m/s
+    field : (n, 3) T, the field vector
+    theta_max : (n,) rad, maximum twist
+    phase_lag : (n,) rad, lag of the magnetic part behind the field
+    period : float, s (the nominal field period)
+    period_speeds : (k,) m/s, mean x-velocity of the centroid over each full period
+    """
+
+    t: np.ndarray
+    centroid: np.ndarray
+    velocity: np.ndarray
+    field: np.ndarray
+    theta_max: np.ndarray
+    phase_lag: np.ndarray
+    period: float
+    period_speeds: np.ndarray = dc_field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def swimming_speed(self):
+        """Mean centroid x-velocity over the last full period, m/s (nan if none)."""
+        return float(self.period_speeds[-1]) if self.period_speeds.size else float("nan")
+
+    def to_csv(self, path):
+        """Write the time series to ``path`` (SI units, header row)."""
+        cols = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+                "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
+        data = np.column_stack([self.t, self.centroid, self.velocity, self.field,
+                                self.theta_max, self.phase_lag])
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            for row in data:
+                w.writerow([repr(float(v)) for v in row])
+
+
+def _check_field(value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"field must be a finite number >= 0 (T), got {value!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"field must be a finite number >= 0 (T), got {value!r}")
+    return v
+
+
+def _check_direction(value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"direction must be -1, 0 or +1, got {value!r}") from None
+    if v not in (-1.0, 0.0, 1.0):
+        raise ValueError(f"direction must be -1, 0 or +1, got {value!r}")
+    return int(v)
+
+
+class Swimmer:
+    """Time stepper of the free magnetic film in Stokes flow.
+
+    Parameters
+    ----------
+    params : SwimmerParameters
+        Physical parameters, mesh and solver settings (SI units).
+
+    Notes
+    -----
+    No global state: several swimmers may run side by side (threads or
+    processes). Nothing is printed; long runs report through ``callback``.
+    """
+
+    def __init__(self, params: SwimmerParameters):
+        if not isinstance(params, SwimmerParameters):
+            raise TypeError(f"params must be a SwimmerParameters, got {type(params).__name__}")
+        self.params = p = params
+        L, W = p.length, p.width
+        lines = sorted({x for a, b, _ in p.magnetic_intervals for x in (a, b)})
+        self.mesh = film_mesh(L, W, p.nx, p.ny, x_lines=lines, grading=p.mesh_grading)
+        self.nx, self.ny = p.nx, p.ny
+        nodes = self.mesh.nodes.copy()
+        if p.imperfection > 0:
+            # stress-free initial twist of total angle imperfection * pi, linear in x
+            ang = p.imperfection * np.pi * nodes[:, 0] / L
+            y = nodes[:, 1].copy()
+            nodes[:, 1] = y * np.cos(ang)
+            nodes[:, 2] = y * np.sin(ang)
+        self.reference_nodes = nodes
+        tri = self.mesh.triangles
+        self.triangles = tri
+        n = nodes.shape[0]
+        self.n_nodes = n
+        area = self.mesh.areas
+        cx = self.mesh.centroids[:, 0]
+        mag = np.zeros((tri.shape[0], 3))
+        part = np.full(tri.shape[0], -1)
+        for k, (a, b, sign) in enumerate(p.magnetic_intervals):
+            sel = (cx > a) & (cx < b)
+            mag[sel, 1] = sign * p.magnetization
+            part[sel] = k
+        self.element_magnetization = mag
+        magnetic = part >= 0
+        self._mag_tri = tri[magnetic]
+        self._mag_part = part[magnetic]
+        self._mag_m = magnetics.reference_moments(nodes, self._mag_tri,
+                                                  area[magnetic] * p.thickness,
+                                                  mag[magnetic])
+        # dense (3N, 3N) positions of the 9 x 9 magnetic element blocks
+        d3 = (3 * self._mag_tri[:, :, None] + np.arange(3)).reshape(-1, 9)
+        self._mag_rows = np.repeat(d3, 9, axis=1).ravel()
+        self._mag_cols = np.tile(d3, (1, 9)).ravel()
+        w = np.zeros(n)
+        for k in range(3):
+            np.add.at(w, tri[:, k], area / 3.0)
+        self._weights = w / w.sum()
+        self.shell = ShellModel(nodes, tri, p.youngs_modulus, p.poisson_ratio, p.thickness)
+        mt = traction_force_matrix(nodes, tri)
+        self._mt = mt.toarray() if hasattr(mt, "toarray") else np.asarray(mt, float)
+        self._tdof = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+        self._rdof = (6 * np.arange(n)[:, None] + 3 + np.arange(3)).ravel()
+        self._dof_scale = np.ones(6 * n)
+        self._dof_scale[self._tdof] = L
+        G = p.shear_modulus
+        self._moment_scale = G * p.thickness**3 * W / L
+        if p.frequency > 0:
+            self._dt_nominal = 1.0 / (p.frequency * p.steps_per_period)
+        else:  # static field: the fluid-elastic time scale 12 mu W L^2 / (G h^3)
+            tau = 12 * p.viscosity * W * L**2 / (G * p.thickness**3)
+            self._dt_nominal = 2 * np.pi * tau / p.steps_per_period
+        self._state = SwimmerState(0.0, float(p.phi0), float(p.field), 0, nodes.copy(),
+                                   np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros(3))
+        self.last_newton_iterations = 0
+        self.equilibrium_residual = np.zeros(2)
+        self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
+                        "shell_assembly": 0.0, "newton_solve": 0.0}
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time(self):
+        """Current time, s."""
+        return self._state.time
+
+    @property
+    def phase(self):
+        """Current field angle phi, rad."""
+        return self._state.phase
+
+    @property
+    def positions(self):
+        """Current nodal positions (N, 3), m (a copy)."""
+        return self._state.positions.copy()
+
+    @property
+    def rotations(self):
+        """Current nodal rotations (N, 3, 3) (a copy)."""
+        return self._state.rotations.copy()
+
+    @property
+    def centroid(self):
+        """Area-weighted material centroid of the film (3,), m."""
+        return self._weights @ self._state.positions
+
+    @property
+    def velocity(self):
+        """Centroid velocity over the last time step (3,), m/s."""
+        return self._state.velocity.copy()
+
+    @property
+    def field_vector(self):
+        """Field vector applied now (3,), T."""
+        return magnetics.field_vector(self._state.field, self._state.phase)
+
+    @property
+    def dt(self):
+        """Nominal time step, s (field period / steps_per_period)."""
+        return self._dt_nominal
+
+    def get_state(self):
+        """A deep copy of the full solver state (:class:`SwimmerState`)."""
+        return self._state.copy()
+
+    def set_state(self, state):
+        """Restore a state from :meth:`get_state` exactly (the swimmer keeps a copy)."""
+        if not isinstance(state, SwimmerState):
+            raise TypeError(f"state must be a SwimmerState, got {type(state).__name__}")
+        if state.positions.shape != (self.n_nodes, 3) or \
+                state.rotations.shape != (self.n_nodes, 3, 3):
+            raise ValueError(f"state is for another mesh: positions {state.positions.shape}, "
+                             f"expected ({self.n_nodes}, 3)")
+        self._state = state.copy()
+
+    # --------------------------------------------------------------- geometry
+    def twist_profile(self):
+        """Twist along the film.
+
+        Returns
+        -------
+        x : (nx + 1,) float
+            Reference x stations, m.
+        theta : (nx + 1,) float
+            ``psi(x) - psi(L)``, rad, with psi the angle in the y-z plane of the
+            vector from the y = -W/2 edge to the y = +W/2 edge, unwrapped along x.
+        """
+        X = self._state.positions
+        nx1 = self.nx + 1
+        bot = X[:nx1]
+        top = X[self.ny * nx1:]
+        d = top - bot
+        psi = np.unwrap(np.arctan2(d[:, 2], d[:, 1]))
+        return self.mesh.nodes[:nx1, 0].copy(), psi - psi[-1]
+
+    def theta_max(self):
+        """Maximum absolute twist, rad."""
+        return float(np.max(np.abs(self.twist_profile()[1])))
+
+    def magnetization_angle(self, part=0):
+        """Angle in the y-z plane of the net moment of magnetic part ``part``, rad.
+
+        ``part`` 0 is the part at x = 0; for the bidirectional design part 1 is
+        the one at x = L (magnetized along -y in the flat state).
+        """
+        sel = self._mag_part == part
+        m = magnetics.element_moments(self._state.positions, self._mag_tri[sel],
+                                      self._mag_m[sel]).sum(axis=0)
+        return float(np.arctan2(m[2], m[1]))
+
+    def phase_lag(self):
+        """Lag of the first magnetic part behind the field, rad, in (-pi, pi].
+
+        Positive when the magnetization trails the field in the current
+        rotation direction (for direction 0, in the +phi sense).
+        """
+        lag = self._state.phase - self.magnetization_angle(0)
+        lag = (lag + np.pi) % (2 * np.pi) - np.pi
+        return float(-lag if self._state.direction < 0 else lag)
+
+    # ------------------------------------------------------------ time steps
+    def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None):
+        p = self.params
+        n = self.n_nodes
+        L = p.length
+        S = self._moment_scale
+        tol = p.newton_tol
+        u = np.zeros((n, 3)) if u0 is None else u0.copy()
+        Q = Q0.copy() if Q_start is None else Q_start.copy()
+        self.last_residuals = []
+        tdof, rdof = self._tdof, self._rdof
+        for it in range(p.max_newton_iterations + 1):
+            t0 = _time.perf_counter()
+            f_int, K = self.shell.forces(X0 + u, Q, tangent=True)
+            t1 = _time.perf_counter()
+            self.timings["shell_assembly"] += t1 - t0
+            f_mag = magnetics.magnetic_forces(X0 + u, self._mag_tri, self._mag_m, B_vec)
+            r = np.array(f_int, float, copy=True)
+            drag = D @ u.ravel() / dt
+            r[tdof] += drag - f_mag.ravel()
+            if not np.all(np.isfinite(r)):
+                return None
+            rn = math.sqrt(float(np.sum((r[tdof] * L) ** 2) + np.sum(r[rdof] ** 2))) / S
+            self.last_residuals.append(rn)
+            if rn <= tol:
+                self.last_newton_iterations = it
+                return u, Q, drag, f_mag
+            # diverging: give up early, the caller cuts the step
+            if it >= 2 and rn > 1e3 * max(self.last_residuals[0], tol):
+                return None
+            if it == p.max_newton_iterations:
+                return None
+            Kt = K.toarray()
+            Kt[np.ix_(tdof, tdof)] += D / dt
+            Km = magnetics.magnetic_stiffness(X0 + u, self._mag_tri, self._mag_m, B_vec)
+            Ktt = np.zeros((3 * n, 3 * n))
+            np.add.at(Ktt, (self._mag_rows, self._mag_cols), Km.ravel())
+            Kt[np.ix_(tdof, tdof)] -= Ktt
+            t2 = _time.perf_counter()
+            # equilibrate units: translations in film lengths, forces times L
+            Kt *= self._dof_scale[:, None]
+            Kt *= self._dof_scale[None, :]
+            try:
+                lu = sla.lu_factor(Kt, check_finite=False)
+                delta = -self._dof_scale * sla.lu_solve(lu, self._dof_scale * r,
+                                                         check_finite=False)
+            except (sla.LinAlgError, ValueError):
+                return None
+            self.timings["newton_solve"] += _time.perf_counter() - t2
+            du = delta[tdof].reshape(n, 3)
+            dth = delta[rdof].reshape(n, 3)
+            u += du
+            Q = rotation_update(Q, dth)
+            if not (np.all(np.isfinite(du)) and np.all(np.isfinite(dth))):
+                return None
+        return None
+
+    def _drag_matrix(self, X):
+        t0 = _time.perf_counter()
+        G = single_layer_matrix(X, self.triangles, self.params.viscosity)
+        t1 = _time.perf_counter()
+        lu = sla.lu_factor(G, check_finite=False)
+        D = sla.lu_solve(lu, self._mt, trans=1, check_finite=False).T
+        self.timings["fluid_assembly"] += t1 - t0
+        self.timings["fluid_factorization"] += _time.perf_counter() - t1
+        return D
+
+    def _try_step(self, dt):
+        """One backward-Euler step from the current state; True on success."""
+        st = self._state
+        p = self.params
+        X0 = st.positions
+        D = self._drag_matrix(X0)
+        phase = st.phase + st.direction * 2 * np.pi * p.frequency * dt
+        B_vec = magnetics.field_vector(st.field, phase)
+        # predictor: the film turned rigidly with the field about its axis and
+        # moving on at its last velocity (exact for a periodic rigid rotation)
+        dphi = phase - st.phase
+        c0 = self._weights @ X0
+        ax = np.array([1.0, 0.0, 0.0])
+        Rx = rotation_update(np.eye(3)[None], (dphi * ax)[None])[0]
+        u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
+        out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Rx[None] @ st.rotations)
+        if out is None and (dphi != 0 or np.any(st.velocity != 0)):
+            out = self._newton(dt, B_vec, X0, st.rotations, D)  # plain start
+        if out is None:
+            return False
+        u, Q, drag, f_mag = out
+        X = X0 + u
+        c_old = self._weights @ X0
+        c_new = self._weights @ X
+        F = f_mag - drag.reshape(-1, 3)  # magnetic load + fluid force on the film
+        net_f = F.sum(axis=0)
+        net_t = np.cross(X - c_new, F).sum(axis=0)
+        S = self._moment_scale
+        self.equilibrium_residual = np.array([np.linalg.norm(net_f) * p.length / S,
+                                              np.linalg.norm(net_t) / S])
+        self._state = SwimmerState(st.time + dt, phase, st.field, st.direction, X, Q,
+                                   (c_new - c_old) / dt, st.steps + 1)
+        return True
+
+    def _step(self, dt, depth=0):
+        if self._try_step(dt):
+            return
+        if depth >= self.params.max_step_cuts:
+            raise SwimmerConvergenceError(
+                f"Newton did not converge at t = {self.time:.6g} s even with dt = {dt:.3g} s "
+                f"after {depth} step cuts (max_step_cuts = {self.params.max_step_cuts}); "
+                "the swimmer is left at its last converged state", self.time, dt)
+        self._step(dt / 2, depth + 1)
+        self._step(dt / 2, depth + 1)
+
+    def advance(self, duration, field=None, direction=None, callback=None):
+        """Advance the film by ``duration`` seconds.
+
+        Parameters
+        ----------
+        duration : float
+            s, >= 0; any length: it is split into equal sub-steps no longer than
+            the nominal step (period / steps_per_period), landing exactly.
+        field : float, optional
+            Field magnitude B, T (>= 0); kept for later calls. Default: unchanged.
+        direction : {-1, 0, 1}, optional
+            Rotation direction; kept for later calls. Default: unchanged
+            (0 initially: the field holds still at phi0).
+        callback : callable, optional
+            Called as ``callback(swimmer)`` after each sub-step (progress, logging).
+
+        Raises
+        ------
+        ValueError
+            Bad duration, field or direction.
+        SwimmerConvergenceError
+            Newton failed after the allowed step cuts; the swimmer stays at the
+            last converged sub-step.
+        """
+        try:
+            duration = float(duration)
+        except (TypeError, ValueError):
+            raise ValueError(f"duration must be a finite number >= 0 (s), got {duration!r}") \
+                from None
+        if not math.isfinite(duration) or duration < 0:
+            raise ValueError(f"duration must be a finite number >= 0 (s), got {duration!r}")
+        if field is not None:
+            self._state.field = _check_field(field)
+        if direction is not None:
+            self._state.direction = _check_direction(direction)
+        if duration == 0:
+            return
+        n = max(1, int(math.ceil(duration / self._dt_nominal * (1 - 1e-12))))
+        dt = duration / n
+        t_end = self._state.time + duration
+        for k in range(n):
+            self._step(dt)
+            if callback is not None:
+                callback(self)
+        self._state.time = t_end  # no round-off drift: land exactly
+
+    def run(self, cycles=8, field=None, direction=None, callback=None):
+        """Run ``cycles`` field periods and record every step.
+
+        Parameters
+        ----------
+        cycles : int
+            Number of periods (>= 1). With frequency 0 a "period" is
+            ``steps_per_period`` nominal steps.
+        field, direction : see :meth:`advance`. ``direction`` defaults to +1
+            if it is still 0 and the frequency is positive.
+        callback : callable(swimmer), optional
+
+        Returns
+        -------
+        SimulationResult
+        """
+        if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+            raise ValueError(f"cycles must be an integer >= 1, got {cycles!r}")
+        if direction is None and self._state.direction == 0 and self.params.frequency > 0:
+            direction = 1
+        if field is not None:
+            self._state.field = _check_field(field)
+        if direction is not None:
+            self._state.direction = _check_direction(direction)
+        spp = self.params.steps_per_period
+        period = spp * self._dt_nominal
+        rows = [self._sample()]
+        for _ in range(int(cycles) * spp):
+            self.advance(self._dt_nominal, callback=callback)
+            rows.append(self._sample())
+        t, c, v, b, th, lag = (np.array(x) for x in zip(*rows))
+        x_per = c[::spp, 0]
+        speeds = np.diff(x_per) / period
+        return SimulationResult(t, c, v, b, th, lag, period, speeds)
+
+    def _sample(self):
+        return (self.time, self.centroid, self.velocity, self.field_vector,
+                self.theta_max(), self.phase_lag())

@@ -1,0 +1,289 @@
+"""The coupled swimmer: API behaviour, closed-form limits and the paper's trends.
+
+All physics runs here use coarse meshes (nx = 10, ny = 2 or smaller) and few
+periods so that the file stays within a few minutes; the mesh-convergence study
+is in ``benchmarks/convergence_swimmer.py`` (and the ``slow`` test below).
+"""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from swimmer_fmu import Swimmer, SwimmerParameters
+from swimmer_fmu.solver import SwimmerConvergenceError, SwimmerState
+from swimmer_fmu.stokes import resistance_matrix
+
+COARSE = dict(nx=10, ny=2)
+
+
+@pytest.fixture(autouse=True)
+def _quiet_linalg():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        yield
+
+
+def uni(fn, mn, **kw):
+    opts = dict(COARSE, steps_per_period=32)
+    opts.update(kw)
+    return SwimmerParameters.from_dimensionless(fn, mn, 0.1, design="unidirectional", **opts)
+
+
+def speed_star(p, cycles=3):
+    sim = Swimmer(p)
+    out = sim.run(cycles=cycles)
+    return out.swimming_speed / p.speed_scale, out, sim
+
+
+# ----------------------------------------------------------------- API
+def test_state_restore_is_exact():
+    p = uni(10, 10, nx=6, ny=1)
+    sim = Swimmer(p)
+    sim.advance(0.3 * p.period, direction=1)
+    s0 = sim.get_state()
+    sim.advance(0.4 * p.period)
+    x1, v1, t1 = sim.positions, sim.velocity, sim.time
+    # the saved state is a copy: advancing did not change it
+    assert s0.time == pytest.approx(0.3 * p.period, rel=1e-15)
+    sim.set_state(s0)
+    s0.positions[:] = 0.0  # mutating the caller's copy must not leak in
+    sim.advance(0.4 * p.period)
+    np.testing.assert_array_equal(sim.positions, x1)
+    np.testing.assert_array_equal(sim.velocity, v1)
+    assert sim.time == t1
+
+
+def test_advance_lands_exactly_and_field_phase_is_continuous():
+    p = uni(10, 10, nx=6, ny=1)
+    sim = Swimmer(p)
+    sim.advance(0.37 * sim.dt, field=p.field, direction=1)
+    assert sim.time == 0.37 * sim.dt
+    sim.advance(2.5 * sim.dt)
+    assert sim.time == pytest.approx(2.87 * sim.dt, rel=1e-14)
+    phi = sim.phase
+    assert phi == pytest.approx(p.phi0 + p.omega * sim.time, rel=1e-12)
+    sim.advance(sim.dt, direction=-1)  # reversing keeps the phase continuous
+    assert sim.phase == pytest.approx(phi - p.omega * sim.dt, rel=1e-12)
+    sim.advance(sim.dt, direction=0)
+    assert sim.phase == pytest.approx(phi - p.omega * sim.dt, rel=1e-12)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(field=float("nan")), "field"),
+    (dict(field=-0.1), "field"),
+    (dict(field="strong"), "field"),
+    (dict(direction=2), "direction"),
+    (dict(direction=0.5), "direction"),
+    (dict(direction=None, field=None, duration=-1.0), "duration"),
+    (dict(duration=float("inf")), "duration"),
+])
+def test_advance_rejects_bad_input(kw, match):
+    sim = Swimmer(uni(10, 10, nx=4, ny=1))
+    duration = kw.pop("duration", 1e-4)
+    with pytest.raises(ValueError, match=match):
+        sim.advance(duration, **kw)
+    assert sim.time == 0.0
+
+
+def test_swimmer_rejects_non_parameters():
+    with pytest.raises(TypeError, match="SwimmerParameters"):
+        Swimmer({"length": 1e-4})
+    sim = Swimmer(uni(10, 10, nx=4, ny=1))
+    with pytest.raises(TypeError, match="SwimmerState"):
+        sim.set_state({"time": 0})
+    other = Swimmer(uni(10, 10, nx=6, ny=1))
+    with pytest.raises(ValueError, match="another mesh"):
+        sim.set_state(other.get_state())
+
+
+def test_newton_failure_raises_and_keeps_last_good_state():
+    # Mn = 300 from rest: the nominal step needs many cuts; allow none.
+    p = SwimmerParameters(**COARSE, max_newton_iterations=4, max_step_cuts=0)
+    sim = Swimmer(p)
+    before = sim.get_state()
+    with pytest.raises(SwimmerConvergenceError) as err:
+        sim.advance(sim.dt, direction=0)
+    assert err.value.time == 0.0
+    after = sim.get_state()
+    assert after.time == before.time
+    np.testing.assert_array_equal(after.positions, before.positions)
+    np.testing.assert_array_equal(after.rotations, before.rotations)
+    # ... and it carries on with smaller steps
+    sim.advance(sim.dt * 1e-6)
+    assert sim.time == pytest.approx(sim.dt * 1e-6)
+    assert sim.theta_max() > 0
+
+
+def test_net_force_and_torque_vanish():
+    p = uni(10, 10)
+    sim = Swimmer(p)
+    sim.advance(0.5 * p.period, direction=1)
+    f, t = sim.equilibrium_residual
+    assert f < 1e-7 and t < 1e-7
+
+
+# ------------------------------------------------------- invariance
+def test_dimensionless_invariance():
+    """Equal (Fn, Mn, ratios, mesh, steps) in other units give equal U* and twist."""
+    a = uni(10, 10, nx=8, ny=2)
+    b = SwimmerParameters.from_dimensionless(
+        10, 10, 0.1, design="unidirectional", nx=8, ny=2, steps_per_period=32,
+        length=2e-3, width=4e-4, thickness=4e-5, youngs_modulus=2.0e6,
+        viscosity=0.5, field=0.03)
+    assert a.fluid_number == pytest.approx(b.fluid_number, rel=1e-12)
+    res = []
+    for p in (a, b):
+        sim = Swimmer(p)
+        out = sim.run(cycles=2)
+        x, th = sim.twist_profile()
+        res.append((out.swimming_speed / p.speed_scale, x / p.length, th))
+    (ua, xa, ta), (ub, xb, tb) = res
+    assert abs(ua) > 1e-3
+    assert ub == pytest.approx(ua, rel=1e-6)
+    np.testing.assert_allclose(xb, xa, rtol=1e-12)
+    np.testing.assert_allclose(tb, ta, rtol=1e-6, atol=1e-9)
+
+
+# ----------------------------------------------------- rigid limit
+def _rigid_case(omega_ratio, steps):
+    """A nearly rigid unidirectional film (Fn = 1e-4) driven at omega_ratio * omega_so."""
+    base = uni(1e-4, 1e-4, nx=8, ny=2, steps_per_period=steps)
+    sim = Swimmer(base)
+    R = resistance_matrix(sim.mesh.nodes, sim.mesh.triangles, base.viscosity,
+                          center=(base.length / 2, 0, 0))
+    zeta = R[3, 3]
+    m = base.magnetization * base.magnetic_volume
+    omega_so = m * base.field / zeta
+    p = base.replace(frequency=omega_ratio * omega_so / (2 * np.pi))
+    return p, omega_so
+
+
+def test_rigid_limit_phase_lag_below_step_out():
+    p, omega_so = _rigid_case(0.5, 32)
+    sim = Swimmer(p)
+    out = sim.run(cycles=3)
+    assert out.theta_max[-1] < 0.01  # rigid indeed
+    lag = out.phase_lag[-1]
+    expected = math.asin(p.omega / omega_so)
+    assert lag == pytest.approx(expected, rel=0.03)
+    # steady: the lag no longer changes over the last period
+    assert np.ptp(out.phase_lag[-p.steps_per_period:]) < 1e-3
+
+
+def test_rigid_limit_mean_rotation_above_step_out():
+    p, omega_so = _rigid_case(2.0, 128)
+    sim = Swimmer(p)
+    t, ang = [], []
+    for _ in range(6 * p.steps_per_period):
+        sim.advance(sim.dt, direction=1)
+        t.append(sim.time)
+        ang.append(sim.magnetization_angle(0))
+    t = np.array(t)
+    psi = np.unwrap(np.array(ang))
+    lag = p.phi0 + p.omega * t - psi  # grows by 2 pi per slip
+    k = np.floor(lag / (2 * np.pi))
+    cross = np.flatnonzero(np.diff(k) > 0)  # the lag passes a multiple of 2 pi
+    assert len(cross) >= 3
+    tc = [t[i] + (2 * np.pi * k[i + 1] - lag[i]) / (lag[i + 1] - lag[i]) * (t[i + 1] - t[i])
+          for i in cross]
+    slip_rate = 2 * np.pi * (len(tc) - 1) / (tc[-1] - tc[0])
+    mean_rate = p.omega - slip_rate
+    expected = p.omega - math.sqrt(p.omega**2 - omega_so**2)
+    assert mean_rate == pytest.approx(expected, rel=0.03)
+
+
+# ---------------------------------------------- unidirectional trends
+@pytest.fixture(scope="module")
+def uni_frequency_sweep():
+    """U (m/s) against Fn (i.e. frequency) at two field strengths (Mn = 5, 10)."""
+    fns = [2.5, 5.0, 10.0, 20.0, 40.0]
+    out = {}
+    for mn in (5.0, 10.0):
+        out[mn] = [abs(speed_star(uni(fn, mn))[1].swimming_speed) for fn in fns]
+    return fns, out
+
+
+def test_unidirectional_speed_rises_then_drops_past_step_out(uni_frequency_sweep):
+    fns, U = uni_frequency_sweep
+    for mn, u in U.items():
+        i = int(np.argmax(u))
+        assert 0 < i < len(fns) - 1, (mn, u)
+        assert all(np.diff(u[: i + 1]) > 0), (mn, u)
+        assert u[i + 1] < 0.6 * u[i], (mn, u)  # a sudden drop
+
+
+def test_unidirectional_step_out_grows_with_field(uni_frequency_sweep):
+    fns, U = uni_frequency_sweep
+    assert fns[int(np.argmax(U[10.0]))] > fns[int(np.argmax(U[5.0]))]
+
+
+def test_unidirectional_speed_saturates_with_responsiveness():
+    """Paper fig. 3b: U* rises with M* and saturates for M* >= 0.5 (Fn = 10)."""
+    ms = [0.1, 0.25, 0.5, 1.0, 2.0, 5.0]
+    us = [abs(speed_star(uni(10.0, m * 10.0))[0]) for m in ms]
+    assert us[0] < us[1] < us[2]
+    sat = np.array(us[2:])
+    assert np.ptp(sat) < 0.15 * sat.max(), us
+    assert us[0] < 0.2 * sat.max()
+
+
+def test_unidirectional_reversal_keeps_swimming_direction():
+    p = uni(10.0, 10.0)
+    sim = Swimmer(p)
+    up = sim.run(cycles=3, direction=1).swimming_speed
+    um = sim.run(cycles=3, direction=-1).swimming_speed
+    assert np.sign(up) == np.sign(um)
+    assert um == pytest.approx(up, rel=0.05)
+
+
+# ------------------------------------------------ bidirectional design
+def bi(fn, mn, **kw):
+    opts = dict(COARSE, steps_per_period=32)
+    opts.update(kw)
+    return SwimmerParameters.from_dimensionless(fn, mn, 0.05, design="bidirectional", **opts)
+
+
+def test_bidirectional_static_twist_grows_with_magnetic_number():
+    """A static field along +z twists the film; the twist tends to 180 deg with Mn.
+
+    The twist between the two magnetic ends (angles of their net moments) stays
+    below 180 deg; theta_max, measured at the free-end stations, may exceed it
+    by the small twist inside each end (about 1 deg at Mn = 300).
+    """
+    ends, tmax = [], []
+    for mn in (1.0, 10.0, 300.0):
+        sim = Swimmer(bi(1.0, mn))
+        sim.advance(3 * sim.params.period, direction=0)
+        a0, a1 = sim.magnetization_angle(0), sim.magnetization_angle(1) - math.pi
+        ends.append(math.degrees(a0 - a1))
+        tmax.append(math.degrees(sim.theta_max()))
+    assert ends[0] < ends[1] < ends[2] < 180.0, ends
+    assert ends[2] > 175.0, ends
+    assert ends[0] > 5.0, ends
+    assert tmax[0] < tmax[1] < tmax[2] < 183.0, tmax
+    assert tmax[2] > 175.0
+
+
+def test_bidirectional_reversal_reverses_velocity():
+    p = bi(1.0, 300.0)
+    sim = Swimmer(p)
+    sim.advance(2 * p.period, direction=0)  # twist first
+    fwd = sim.run(cycles=3, direction=1)
+    back = sim.run(cycles=2, direction=-1)  # first period: transient
+    u_f, u_b = fwd.swimming_speed, back.swimming_speed
+    assert abs(u_f) / p.speed_scale > 0.05
+    assert np.sign(u_b) == -np.sign(u_f)
+    assert abs(u_b) == pytest.approx(abs(u_f), rel=0.02)
+
+
+# --------------------------------------------------- time-step order
+def test_time_step_convergence_order():
+    """Backward Euler: U converges at first order in dt (reference 256 steps/period)."""
+    steps = [16, 32, 64]
+    us = {n: speed_star(uni(10.0, 10.0, steps_per_period=n), cycles=3)[0]
+          for n in steps + [256]}
+    err = [abs(us[n] - us[256]) for n in steps]
+    order = -np.polyfit(np.log(steps), np.log(err), 1)[0]
+    assert 0.7 < order < 1.5, (us, order)
