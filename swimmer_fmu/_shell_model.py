@@ -1,4 +1,7 @@
-"""The shell assembler :class:`ShellModel` and rotation helpers (private; see :mod:`swimmer_fmu.shell`)."""
+"""The shell assembler :class:`ShellModel` and rotation helpers.
+
+Private: the public names are re-exported by :mod:`swimmer_fmu.shell`.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ __all__ = ["DEFAULT_DRILLING", "ShellModel", "rotation_update", "rotation_vector
 
 DEFAULT_DRILLING = {"opt": 0.0, "allman": 1e-3}
 _CHUNK = 256          # elements per complex-step batch (bounds the complex-step work arrays)
+
 
 def rotation_update(R, dtheta):
     """Multiplicative update of rotation matrices by spatial spins.
@@ -129,8 +133,8 @@ class ShellModel:
         x = nodes[tri]                                       # (E, 3, 3)
         self._R0 = _el.element_frame(x)
         self._X0 = (x - x.mean(axis=1, keepdims=True)) @ self._R0
-        self.local_stiffness = local_stiffness(self._X0[..., :2], self.E, self.nu,
-                                                   self.h, self.drilling, self.membrane)
+        self.local_stiffness = local_stiffness(self._X0[..., :2], self.E, self.nu, self.h,
+                                               self.drilling, self.membrane)
         span = nodes.max(axis=0) - nodes.min(axis=0)
         self.length_scale = float(np.sqrt(np.sum(span * span)))
         # DOF maps and the CSR pattern, computed once
@@ -282,6 +286,7 @@ class ShellModel:
 
 
 def _check_fixed_loads(model, fixed, loads):
+    """Validate ``fixed`` (N, 6) bool and ``loads`` (N, 6) float; return them as arrays."""
     N = model.n_nodes
     fixed = np.asarray(fixed)
     if fixed.shape != (N, 6):
@@ -292,18 +297,20 @@ def _check_fixed_loads(model, fixed, loads):
     if loads.shape != (N, 6):
         raise ValueError(f"loads must have shape ({N}, 6), got {loads.shape}")
     if not np.isfinite(loads).all():
-        raise ValueError("loads must be finite")
+        i, j = np.argwhere(~np.isfinite(loads))[0]
+        raise ValueError(f"loads must be finite, got {float(loads[i, j])!r} at node {i}, DOF {j}")
     on_fixed = fixed & (loads != 0.0)
     if on_fixed.any():
         i, j = np.argwhere(on_fixed)[0]
-        raise ValueError(f"load {loads[i, j]!r} on fixed DOF {j} of node {i}: loads must be "
+        raise ValueError(f"load {float(loads[i, j])!r} on fixed DOF {j} of node {i}: loads must be "
                          "zero on fixed DOFs")
     return fixed, loads
 
 
 def _check_supports(model, fixed):
+    """Raise unless the fixed DOFs remove all six rigid-body modes (rank test)."""
     Phi = model.rigid_modes()[fixed.ravel()]
-    rank = 0 if Phi.size == 0 else np.linalg.matrix_rank(Phi, tol=1e-8 * max(1.0, np.abs(Phi).max()))
+    rank = 0 if Phi.size == 0 else int(np.linalg.matrix_rank(Phi, tol=1e-8))
     if rank < 6:
         raise ValueError(f"fixed DOFs leave {6 - rank} rigid-body mode(s) free: the structure "
                          "must be supported against all 6 rigid motions (fix at least the "

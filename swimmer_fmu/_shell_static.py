@@ -1,4 +1,7 @@
-"""Static equilibrium under dead loads: :func:`solve_static` (private; see :mod:`swimmer_fmu.shell`)."""
+"""Static equilibrium under dead loads: :func:`solve_static`.
+
+Private: the public names are re-exported by :mod:`swimmer_fmu.shell`.
+"""
 
 from __future__ import annotations
 

@@ -205,7 +205,8 @@ def test_membrane_patch_test_irregular_mesh(membrane):
 
 
 def test_bending_patch_test_irregular_mesh():
-    """w = (kx x^2 + ky y^2 + kxy x y) / 2 + linear, rx = w,y, ry = -w,x: exact at interior nodes."""
+    """w = (kx x^2 + ky y^2 + kxy x y) / 2 + linear, rx = w,y, ry = -w,x: exact at
+    the interior nodes."""
     X, tri, boundary = irregular_square(seed=5)
     model = ShellModel(X, tri, 2e5, 0.3, 0.01)
     kx, ky, kxy = 0.02, -0.01, 0.015
