@@ -211,8 +211,9 @@ class Swimmer:
                                                   mag[magnetic])
         # dense (3N, 3N) positions of the 9 x 9 magnetic element blocks
         d3 = (3 * self._mag_tri[:, :, None] + np.arange(3)).reshape(-1, 9)
-        self._mag_rows = np.repeat(d3, 9, axis=1).ravel()
-        self._mag_cols = np.tile(d3, (1, 9)).ravel()
+        rows = np.repeat(d3, 9, axis=1).ravel()
+        cols = np.tile(d3, (1, 9)).ravel()
+        self._mag_flat = rows * (3 * n) + cols  # flat indices into (3N, 3N)
         w = np.zeros(n)
         for k in range(3):
             np.add.at(w, tri[:, k], area / 3.0)
@@ -236,7 +237,7 @@ class Swimmer:
         self.last_newton_iterations = 0
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
-                        "shell_assembly": 0.0, "newton_solve": 0.0}
+                        "shell_assembly": 0.0, "magnetics": 0.0, "newton_solve": 0.0}
 
     # ------------------------------------------------------------------ state
     @property
@@ -340,6 +341,12 @@ class Swimmer:
 
     # ------------------------------------------------------------ time steps
     def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None):
+        """Newton iterations of one backward-Euler step; None when they fail.
+
+        The factorized tangent is reused while the residual falls at least
+        fivefold per iteration (a chord step costs one residual and one pair of
+        triangular solves); otherwise it is rebuilt at the current iterate.
+        """
         p = self.params
         n = self.n_nodes
         L = p.length
@@ -348,13 +355,16 @@ class Swimmer:
         u = np.zeros((n, 3)) if u0 is None else u0.copy()
         Q = Q0.copy() if Q_start is None else Q_start.copy()
         self.last_residuals = []
+        self.last_factorizations = 0
         tdof, rdof = self._tdof, self._rdof
+        lu, rn_prev = None, math.inf
         for it in range(p.max_newton_iterations + 1):
+            X = X0 + u
             t0 = _time.perf_counter()
-            f_int, K = self.shell.forces(X0 + u, Q, tangent=True)
+            f_int, _ = self.shell.forces(X, Q, tangent=False)
             t1 = _time.perf_counter()
             self.timings["shell_assembly"] += t1 - t0
-            f_mag = magnetics.magnetic_forces(X0 + u, self._mag_tri, self._mag_m, B_vec)
+            f_mag = magnetics.magnetic_forces(X, self._mag_tri, self._mag_m, B_vec)
             r = np.array(f_int, float, copy=True)
             drag = D @ u.ravel() / dt
             r[tdof] += drag - f_mag.ravel()
@@ -370,30 +380,49 @@ class Swimmer:
                 return None
             if it == p.max_newton_iterations:
                 return None
-            Kt = K.toarray()
-            Kt[np.ix_(tdof, tdof)] += D / dt
-            Km = magnetics.magnetic_stiffness(X0 + u, self._mag_tri, self._mag_m, B_vec)
-            Ktt = np.zeros((3 * n, 3 * n))
-            np.add.at(Ktt, (self._mag_rows, self._mag_cols), Km.ravel())
-            Kt[np.ix_(tdof, tdof)] -= Ktt
+            if lu is None or rn > 0.2 * rn_prev:
+                lu = self._factor_tangent(X, Q, D / dt, B_vec)
+                if lu is None:
+                    return None
+            rn_prev = rn
             t2 = _time.perf_counter()
-            # equilibrate units: translations in film lengths, forces times L
-            Kt *= self._dof_scale[:, None]
-            Kt *= self._dof_scale[None, :]
-            try:
-                lu = sla.lu_factor(Kt, check_finite=False)
-                delta = -self._dof_scale * sla.lu_solve(lu, self._dof_scale * r,
-                                                         check_finite=False)
-            except (sla.LinAlgError, ValueError):
-                return None
+            sc = self._dof_scale
+            delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
             self.timings["newton_solve"] += _time.perf_counter() - t2
-            du = delta[tdof].reshape(n, 3)
-            dth = delta[rdof].reshape(n, 3)
-            u += du
-            Q = rotation_update(Q, dth)
-            if not (np.all(np.isfinite(du)) and np.all(np.isfinite(dth))):
+            if not np.all(np.isfinite(delta)):
                 return None
+            u += delta[tdof].reshape(n, 3)
+            Q = rotation_update(Q, delta[rdof].reshape(n, 3))
         return None
+
+    def _factor_tangent(self, X, Q, A, B_vec):
+        """LU factors of the coupled tangent at (X, Q), units equilibrated.
+
+        The tangent is ``K_shell + P_t^T (D / dt - K_mag) P_t`` (6N, 6N); rows
+        and columns of translations are scaled by the film length so that its
+        entries are commensurate. ``A`` is ``D / dt`` (3N, 3N); it is modified.
+        """
+        t0 = _time.perf_counter()
+        _, K = self.shell.forces(X, Q, tangent=True)
+        t1 = _time.perf_counter()
+        Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
+        np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
+        Kt = K.toarray()
+        Kt[np.ix_(self._tdof, self._tdof)] += A
+        sc = self._dof_scale
+        Kt *= sc[:, None]
+        Kt *= sc[None, :]
+        t2 = _time.perf_counter()
+        try:
+            lu = sla.lu_factor(Kt, overwrite_a=True, check_finite=False)
+        except (sla.LinAlgError, ValueError):
+            return None
+        t3 = _time.perf_counter()
+        self.timings["shell_assembly"] += t1 - t0
+        self.timings["magnetics"] += t2 - t1
+        self.timings["newton_solve"] += t3 - t2
+        self.last_factorizations += 1
+        return lu
 
     def _drag_matrix(self, X):
         t0 = _time.perf_counter()

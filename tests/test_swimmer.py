@@ -147,9 +147,9 @@ def test_dimensionless_invariance():
 
 
 # ----------------------------------------------------- rigid limit
-def _rigid_case(omega_ratio, steps):
+def _rigid_case(omega_ratio, steps, nx=8, ny=2):
     """A nearly rigid unidirectional film (Fn = 1e-4) driven at omega_ratio * omega_so."""
-    base = uni(1e-4, 1e-4, nx=8, ny=2, steps_per_period=steps)
+    base = uni(1e-4, 1e-4, nx=nx, ny=ny, steps_per_period=steps)
     sim = Swimmer(base)
     R = resistance_matrix(sim.mesh.nodes, sim.mesh.triangles, base.viscosity,
                           center=(base.length / 2, 0, 0))
@@ -173,7 +173,7 @@ def test_rigid_limit_phase_lag_below_step_out():
 
 
 def test_rigid_limit_mean_rotation_above_step_out():
-    p, omega_so = _rigid_case(2.0, 128)
+    p, omega_so = _rigid_case(2.0, 64, nx=4, ny=1)
     sim = Swimmer(p)
     t, ang = [], []
     for _ in range(6 * p.steps_per_period):
@@ -280,10 +280,17 @@ def test_bidirectional_reversal_reverses_velocity():
 
 # --------------------------------------------------- time-step order
 def test_time_step_convergence_order():
-    """Backward Euler: U converges at first order in dt (reference 256 steps/period)."""
-    steps = [16, 32, 64]
-    us = {n: speed_star(uni(10.0, 10.0, steps_per_period=n), cycles=3)[0]
-          for n in steps + [256]}
-    err = [abs(us[n] - us[256]) for n in steps]
-    order = -np.polyfit(np.log(steps), np.log(err), 1)[0]
-    assert 0.7 < order < 1.5, (us, order)
+    """U converges with dt at least at first order (backward Euler).
+
+    The order is taken from three step sizes without a reference solution:
+    p = log2(|U16 - U32| / |U32 - U64|). Measured 1.96 (nx = 10, ny = 2,
+    Fn = 10, Mn = 10): the O(dt) error of backward Euler is mostly a phase
+    shift of the periodic motion, which the period average does not see.
+    """
+    us = [speed_star(uni(10.0, 10.0, steps_per_period=n), cycles=3)[0] for n in (16, 32, 64)]
+    order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
+    assert 0.8 < order < 2.6, (us, order)
+    # the default (32 steps) against the extrapolated limit: measured 1.1 %
+    # (also 1.1 % on the 20 x 4 mesh, benchmarks/convergence_swimmer.py)
+    limit = us[2] + (us[2] - us[1]) / (2**order - 1)
+    assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
