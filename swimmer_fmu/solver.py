@@ -198,9 +198,13 @@ class Swimmer:
         cx = self.mesh.centroids[:, 0]
         mag = np.zeros((tri.shape[0], 3))
         part = np.full(tri.shape[0], -1)
+        # magnetization across the width (+y in the flat film; turned with the
+        # initial twist imperfection, if any)
+        ang_e = p.imperfection * np.pi * cx / L
         for k, (a, b, sign) in enumerate(p.magnetic_intervals):
             sel = (cx > a) & (cx < b)
-            mag[sel, 1] = sign * p.magnetization
+            mag[sel, 1] = sign * p.magnetization * np.cos(ang_e[sel])
+            mag[sel, 2] = sign * p.magnetization * np.sin(ang_e[sel])
             part[sel] = k
         self.element_magnetization = mag
         magnetic = part >= 0
@@ -235,6 +239,8 @@ class Swimmer:
         self._state = SwimmerState(0.0, float(p.phi0), float(p.field), 0, nodes.copy(),
                                    np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros(3))
         self.last_newton_iterations = 0
+        self.last_factorizations = 0
+        self.last_residuals = []
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
                         "shell_assembly": 0.0, "magnetics": 0.0, "newton_solve": 0.0}

@@ -294,3 +294,17 @@ def test_time_step_convergence_order():
     # (also 1.1 % on the 20 x 4 mesh, benchmarks/convergence_swimmer.py)
     limit = us[2] + (us[2] - us[1]) / (2**order - 1)
     assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
+
+
+def test_bidirectional_imperfection_sets_handedness_when_phi0_is_symmetric():
+    """phi0 = 0: one end aligned, one anti-aligned, no couple; a small initial
+    twist decides which way the anti-aligned end flips."""
+    out = {}
+    for imp in (0.0, 0.02):
+        p = bi(1.0, 30.0, phi0=0.0, imperfection=imp)
+        sim = Swimmer(p)
+        sim.advance(3 * p.period, direction=0)
+        out[imp] = math.degrees(sim.twist_profile()[1][0])
+    assert abs(out[0.0]) < 1e-6  # the symmetric state is an equilibrium
+    # the imperfection twists psi upward along x; the flipped end continues it
+    assert out[0.02] > 150.0, out
