@@ -3,7 +3,8 @@
 For each mesh it advances a unidirectional swimmer (Fn = 10, Mn = 10,
 L0/L = 0.1) to a periodic state, then times ``--steps`` steps and prints per
 step: single-layer assembly, its factorization (with the drag matrix
-D = Mt G^-1), shell assembly (forces and tangents), magnetic loads, the dense
+D = Mt G^-1), shell assembly (forces and tangents), the dense coupled tangent (magnetic load
+stiffness, drag, unit scaling), the dense
 factorizations and solves of the coupled Newton system, the rest, Newton
 iterations and tangent factorizations per step, and
 
@@ -22,7 +23,8 @@ import warnings
 
 from swimmer_fmu import Swimmer, SwimmerParameters
 
-PARTS = ["fluid_assembly", "fluid_factorization", "shell_assembly", "magnetics", "newton_solve"]
+PARTS = ["fluid_assembly", "fluid_factorization", "shell_assembly", "tangent_assembly",
+         "newton_solve"]
 
 
 def time_steps(nx, ny, steps, warmup):
@@ -76,7 +78,8 @@ def main(argv=None):
         wall = time.perf_counter() - t0
         print(f"one field period at the defaults ({d.design}, {d.nx}x{d.ny} {d.mesh_grading}, "
               f"{d.steps_per_period} steps): {wall:.2f} s wall, "
-              f"{wall / rows[0][1] / d.steps_per_period:.2f} x the timed unidirectional step")
+              f"{wall / (rows[0][1] * d.steps_per_period):.2f} x {d.steps_per_period} timed "
+              "unidirectional steps")
     return 0
 
 

@@ -243,7 +243,7 @@ class Swimmer:
         self.last_residuals = []
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
-                        "shell_assembly": 0.0, "magnetics": 0.0, "newton_solve": 0.0}
+                        "shell_assembly": 0.0, "tangent_assembly": 0.0, "newton_solve": 0.0}
 
     # ------------------------------------------------------------------ state
     @property
@@ -425,7 +425,7 @@ class Swimmer:
             return None
         t3 = _time.perf_counter()
         self.timings["shell_assembly"] += t1 - t0
-        self.timings["magnetics"] += t2 - t1
+        self.timings["tangent_assembly"] += t2 - t1
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
         return lu
