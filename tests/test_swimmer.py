@@ -308,3 +308,52 @@ def test_bidirectional_imperfection_sets_handedness_when_phi0_is_symmetric():
     assert abs(out[0.0]) < 1e-6  # the symmetric state is an equilibrium
     # the imperfection twists psi upward along x; the flipped end continues it
     assert out[0.02] > 150.0, out
+
+
+def test_time_step_convergence_order_bidirectional():
+    """Same as above for the twisted bidirectional film (Fn = 1, Mn = 300).
+
+    Measured on 20 x 4: order 2.01, 32 steps 0.6 % from the limit.
+    """
+    us = []
+    for n in (16, 32, 64):
+        p = bi(1.0, 300.0, steps_per_period=n)
+        sim = Swimmer(p)
+        sim.advance(2 * p.period, direction=0)
+        us.append(sim.run(cycles=2, direction=1).swimming_speed / p.speed_scale)
+    order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
+    assert 0.8 < order < 2.6, (us, order)
+    limit = us[2] + (us[2] - us[1]) / (2**order - 1)
+    assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
+
+
+def _mesh_study(make, twist_periods):
+    us = []
+    for nx, ny in ((10, 2), (20, 4), (40, 8)):
+        p = make(nx, ny)
+        sim = Swimmer(p)
+        if twist_periods:
+            sim.advance(twist_periods * p.period, direction=0)
+        us.append(sim.run(cycles=3, direction=1).swimming_speed / p.speed_scale)
+    order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
+    return us, order
+
+
+@pytest.mark.slow
+def test_mesh_convergence_unidirectional():
+    """Cosine meshes 10x2, 20x4, 40x8 (about 6 min). Measured: U* = -0.2218,
+    -0.1700, -0.1555, order 1.83, limit -0.1499 (20x4 is 13 % off)."""
+    us, order = _mesh_study(lambda nx, ny: uni(10.0, 10.0, nx=nx, ny=ny), 0)
+    assert 1.0 < order < 3.0, (us, order)
+    limit = us[2] + (us[2] - us[1]) / (2**order - 1)
+    assert abs(us[1] - limit) < 0.15 * abs(limit), (us, limit)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="bidirectional U* on cosine 10x2/20x4/40x8 = -0.3122, -0.3041, "
+                          "-0.2942: differences 2.6 % and 3.3 % do not yet shrink, so no "
+                          "convergence order is observed up to 40x8 (needs 80x16)",
+                   strict=False)
+def test_mesh_convergence_bidirectional():
+    us, order = _mesh_study(lambda nx, ny: bi(1.0, 300.0, nx=nx, ny=ny), 2)
+    assert order > 0.5, (us, order)
