@@ -37,6 +37,22 @@ def _quadratic_gradients(L, grad):
     return np.einsum("ni,eid->end", dN_dL, grad)
 
 
+def _voigt_operator(dN):
+    """(E, 3, 12) Voigt operator of a 6-node quadratic 2-vector field.
+
+    ``dN`` (E, 6, 2) are the shape-function gradients; columns are ordered
+    (node, component). Rows: d/dx of component 0, d/dy of component 1, and
+    the sum of the cross derivatives.
+    """
+    E = dN.shape[0]
+    Bv = np.zeros((E, 3, 6, 2))
+    Bv[:, 0, :, 0] = dN[..., 0]
+    Bv[:, 1, :, 1] = dN[..., 1]
+    Bv[:, 2, :, 0] = dN[..., 1]
+    Bv[:, 2, :, 1] = dN[..., 0]
+    return Bv.reshape(E, 3, 12)
+
+
 def dkt_stiffness(xy, D):
     """DKT bending stiffness (Batoz, Bathe & Ho 1980), (E, 9, 9).
 
@@ -82,13 +98,7 @@ def dkt_stiffness(xy, D):
     T = T.reshape(E, 12, 9)
     K = np.zeros((E, 9, 9))
     for L in _GAUSS:
-        dN = _quadratic_gradients(L, grad)                  # (E, 6, 2)
-        Bb = np.zeros((E, 3, 6, 2))
-        Bb[:, 0, :, 0] = dN[..., 0]
-        Bb[:, 1, :, 1] = dN[..., 1]
-        Bb[:, 2, :, 0] = dN[..., 1]
-        Bb[:, 2, :, 1] = dN[..., 0]
-        B = Bb.reshape(E, 3, 12) @ T
+        B = _voigt_operator(_quadratic_gradients(L, grad)) @ T
         K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
     return K
 
@@ -139,13 +149,7 @@ def allman_stiffness(xy, D, G_h, drilling):
     T = T.reshape(E, 12, 9)
     K = np.zeros((E, 9, 9))
     for L in _GAUSS:
-        dN = _quadratic_gradients(L, grad)
-        Bu = np.zeros((E, 3, 6, 2))
-        Bu[:, 0, :, 0] = dN[..., 0]
-        Bu[:, 1, :, 1] = dN[..., 1]
-        Bu[:, 2, :, 0] = dN[..., 1]
-        Bu[:, 2, :, 1] = dN[..., 0]
-        B = Bu.reshape(E, 3, 12) @ T
+        B = _voigt_operator(_quadratic_gradients(L, grad)) @ T
         K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
     dN = _quadratic_gradients(np.full(3, 1.0 / 3.0), grad)
     Wrow = np.zeros((E, 6, 2))
