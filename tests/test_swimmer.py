@@ -219,14 +219,39 @@ def test_unidirectional_step_out_grows_with_field(uni_frequency_sweep):
     assert fns[int(np.argmax(U[10.0]))] > fns[int(np.argmax(U[5.0]))]
 
 
-def test_unidirectional_speed_saturates_with_responsiveness():
-    """Paper fig. 3b: U* rises with M* and saturates for M* >= 0.5 (Fn = 10)."""
+@pytest.fixture(scope="module")
+def uni_responsiveness_sweep():
+    """U* and theta_max against M* = Mn / Fn at Fn = 10 (Mn varied)."""
     ms = [0.1, 0.25, 0.5, 1.0, 2.0, 5.0]
-    us = [abs(speed_star(uni(10.0, m * 10.0))[0]) for m in ms]
+    runs = [speed_star(uni(10.0, m * 10.0)) for m in ms]
+    return ms, [abs(r[0]) for r in runs], [r[1].theta_max[-1] for r in runs]
+
+
+def test_unidirectional_speed_saturates_with_responsiveness(uni_responsiveness_sweep):
+    """Paper fig. 3b: U* rises with M* and saturates for M* >= 0.5 (Fn = 10)."""
+    ms, us, _ = uni_responsiveness_sweep
     assert us[0] < us[1] < us[2]
     sat = np.array(us[2:])
     assert np.ptp(sat) < 0.15 * sat.max(), us
     assert us[0] < 0.2 * sat.max()
+
+
+def test_unidirectional_twist_rises_then_saturates_with_magnetic_number(
+        uni_responsiveness_sweep):
+    """Paper fig. 4a: theta_max rises with Mn (at fixed Fn), then saturates."""
+    ms, _, th = uni_responsiveness_sweep
+    assert th[0] < th[1] < th[2], th
+    sat = np.array(th[2:])
+    assert np.ptp(sat) < 0.1 * sat.max(), th
+
+
+def test_unidirectional_twist_and_speed_grow_with_fluid_number():
+    """Paper fig. 4b: for fully responsive films (M* = 1) theta_max and U grow with Fn."""
+    runs = [speed_star(uni(fn, fn)) for fn in (1.0, 3.0, 10.0, 30.0)]
+    u = [abs(r[1].swimming_speed) for r in runs]
+    th = [r[1].theta_max[-1] for r in runs]
+    assert all(np.diff(u) > 0), u
+    assert all(np.diff(th) > 0), th
 
 
 def test_unidirectional_reversal_keeps_swimming_direction():
