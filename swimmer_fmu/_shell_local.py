@@ -53,6 +53,18 @@ def _voigt_operator(dN):
     return Bv.reshape(E, 3, 12)
 
 
+def _quadratic_field_stiffness(T, area, grad, D):
+    """``int B^T D B dA`` (E, 9, 9) of a quadratic 2-field ``T @ dofs`` (exact, 3 points).
+
+    ``T`` (E, 12, 9) maps the 9 element DOFs to the 6-node field values.
+    """
+    K = np.zeros((T.shape[0], 9, 9))
+    for L in _GAUSS:
+        B = _voigt_operator(_quadratic_gradients(L, grad)) @ T
+        K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
+    return K
+
+
 def dkt_stiffness(xy, D):
     """DKT bending stiffness (Batoz, Bathe & Ho 1980), (E, 9, 9).
 
@@ -96,10 +108,7 @@ def dkt_stiffness(xy, D):
         T[:, 3 + k, :, i, 0] += wcol
         T[:, 3 + k, :, j, 0] -= wcol
     T = T.reshape(E, 12, 9)
-    K = np.zeros((E, 9, 9))
-    for L in _GAUSS:
-        B = _voigt_operator(_quadratic_gradients(L, grad)) @ T
-        K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
+    K = _quadratic_field_stiffness(T, area, grad, D)
     return K
 
 
@@ -147,10 +156,7 @@ def allman_stiffness(xy, D, G_h, drilling):
         T[:, 3 + k, :, j, 2] += nvec
         T[:, 3 + k, :, i, 2] -= nvec
     T = T.reshape(E, 12, 9)
-    K = np.zeros((E, 9, 9))
-    for L in _GAUSS:
-        B = _voigt_operator(_quadratic_gradients(L, grad)) @ T
-        K += (area / 3.0)[:, None, None] * np.einsum("eki,kl,elj->eij", B, D, B)
+    K = _quadratic_field_stiffness(T, area, grad, D)
     dN = _quadratic_gradients(np.full(3, 1.0 / 3.0), grad)
     Wrow = np.zeros((E, 6, 2))
     Wrow[..., 1] = 0.5 * dN[..., 0]                          # + v,x / 2
