@@ -55,6 +55,25 @@ def test_state_restore_is_exact():
     assert sim.time == t1
 
 
+def test_state_serializes_and_swimmers_pickle():
+    """For FMU state serialization and process-parallel sweeps."""
+    import pickle
+
+    p = uni(10, 10, nx=6, ny=1)
+    sim = Swimmer(p)
+    sim.advance(0.25 * p.period, direction=1)
+    blob = pickle.dumps(sim.get_state())
+    twin = pickle.loads(pickle.dumps(sim))
+    sim.advance(0.25 * p.period)
+    twin.advance(0.25 * p.period)
+    np.testing.assert_array_equal(twin.positions, sim.positions)
+    ref = sim.positions
+    sim.advance(0.1 * p.period, direction=-1)
+    sim.set_state(pickle.loads(blob))
+    sim.advance(0.25 * p.period, direction=1)
+    np.testing.assert_array_equal(sim.positions, ref)
+
+
 def test_advance_lands_exactly_and_field_phase_is_continuous():
     p = uni(10, 10, nx=6, ny=1)
     sim = Swimmer(p)
