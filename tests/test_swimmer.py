@@ -273,6 +273,15 @@ def test_unidirectional_twist_and_speed_grow_with_fluid_number():
     assert all(np.diff(th) > 0), th
 
 
+def test_fully_magnetic_film_does_not_swim():
+    """L0/L = 1: the film turns (almost) rigidly, no chirality, U = 0 (paper)."""
+    p = SwimmerParameters.from_dimensionless(10.0, 100.0, 1.0, design="unidirectional",
+                                             **COARSE)
+    u_star, out, _ = speed_star(p)
+    assert abs(u_star) < 1e-4, u_star  # measured 3e-7; L0/L = 0.1 gives 0.22
+    assert out.theta_max[-1] < math.radians(3)
+
+
 def test_unidirectional_reversal_keeps_swimming_direction():
     p = uni(10.0, 10.0)
     sim = Swimmer(p)
