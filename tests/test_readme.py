@@ -1,0 +1,37 @@
+"""The README's commands and its Python example stay true."""
+
+import pathlib
+import re
+import warnings
+
+import numpy as np
+
+README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _blocks(lang):
+    return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), re.S)
+
+
+def test_readme_opens_with_main_job_and_test_commands():
+    shell = re.findall(r"```(?:sh|bash|shell|console)?\n(.*?)```", README.read_text(), re.S)
+    main, tests = shell[0].strip(), shell[1].strip()
+    assert "\n" not in main and "\n" not in tests
+    assert "python -m swimmer_fmu simulate" in main
+    assert tests.endswith("python -m pytest")
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert tests in ci
+
+
+def test_readme_python_example_runs():
+    code = _blocks("python")[0]
+    ns = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exec(compile(code.replace("print(", "(lambda *a: None)("), "README", "exec"), ns)
+    out, p, sim, state = ns["out"], ns["p"], ns["sim"], ns["state"]
+    u_star = out.swimming_speed / p.speed_scale
+    assert u_star < -0.2  # the default handedness swims toward -x for direction +1
+    assert sim.time == state.time  # restored
+    x, theta = sim.twist_profile()
+    assert np.degrees(np.max(np.abs(theta))) > 170
