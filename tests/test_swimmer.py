@@ -180,15 +180,21 @@ def _rigid_case(omega_ratio, steps, nx=8, ny=2):
 
 
 def test_rigid_limit_phase_lag_below_step_out():
-    p, omega_so = _rigid_case(0.5, 32)
-    sim = Swimmer(p)
-    out = sim.run(cycles=3)
-    assert out.theta_max[-1] < 0.01  # rigid indeed
-    lag = out.phase_lag[-1]
-    expected = math.asin(p.omega / omega_so)
-    assert lag == pytest.approx(expected, rel=0.03)
-    # steady: the lag no longer changes over the last period
-    assert np.ptp(out.phase_lag[-p.steps_per_period:]) < 1e-3
+    """sin(lag) = omega / omega_so; the error is the O(dt^2) chord effect of the
+    implicit step (sin(d phi)/d phi - 1 = -0.64 % at 32 steps per period).
+    Measured: -0.83 % (32), -0.19 % (64), -0.034 % (128 steps per period)."""
+    errs = []
+    for steps in (32, 64):
+        p, omega_so = _rigid_case(0.5, steps)
+        sim = Swimmer(p)
+        out = sim.run(cycles=3)
+        assert out.theta_max[-1] < 0.01  # rigid indeed
+        # steady: the lag no longer changes over the last period
+        assert np.ptp(out.phase_lag[-p.steps_per_period:]) < 1e-3
+        expected = math.asin(p.omega / omega_so)
+        assert out.phase_lag[-1] == pytest.approx(expected, rel=0.03)
+        errs.append(abs(out.phase_lag[-1] / expected - 1))
+    assert math.log2(errs[0] / errs[1]) > 1.5, errs
 
 
 def test_rigid_limit_mean_rotation_above_step_out():
