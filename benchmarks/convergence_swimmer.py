@@ -6,9 +6,10 @@ first) it prints U* over the last period and theta_max for
 
 * steps per period 16, 32, 64, 128 on one mesh, with the observed order
   p = log2(|U_n - U_2n| / |U_2n - U_4n|) and the Richardson limit;
-* cosine-graded meshes nx x ny = 10 x 2, 20 x 4, 40 x 8 (and uniform ones with
-  --uniform) at the default steps per period, with the observed order in the
-  mesh size and the error of each mesh against the finest.
+* cosine-graded meshes nx x ny = 10 x 2, 20 x 4, 28 x 6, 40 x 8 (``--meshes``;
+  uniform ones too with --uniform) at the default steps per period, with the
+  observed order from the 10 x 2 / 20 x 4 / 40 x 8 triple and the error of each
+  mesh against the finest.
 
 Run:  python benchmarks/convergence_swimmer.py [--quick] [--cycles 3]
 """
@@ -57,13 +58,17 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true",
                     help="coarser study: time steps on 10 x 2, meshes up to 20 x 4")
     ap.add_argument("--uniform", action="store_true", help="also uniform meshes")
+    ap.add_argument("--meshes", default="10x2,20x4,28x6,40x8",
+                    help="comma-separated nx x ny list (default 10x2,20x4,28x6,40x8)")
     ap.add_argument("--design", choices=sorted(CASES), action="append",
                     help="restrict to a design (repeatable; default both)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     designs = args.design or list(CASES)
     tmesh = (10, 2) if args.quick else (20, 4)
-    meshes = [(10, 2), (20, 4)] if args.quick else [(10, 2), (20, 4), (40, 8)]
+    meshes = [tuple(int(v) for v in m.split("x")) for m in args.meshes.split(",")]
+    if args.quick:
+        meshes = [m for m in meshes if m[0] <= 20]
     for design in designs:
         print(f"\n== {design}: {CASES[design]}")
         print(f"-- time step (mesh {tmesh[0]} x {tmesh[1]} cosine)")
@@ -89,9 +94,12 @@ def main(argv=None):
                 um.append(u)
                 print(f"{nx:>4d}x{ny:<3d} {(nx + 1) * (ny + 1):>6d} {u:>12.6f} {th:>14.3f} "
                       f"{w:>8.1f}", flush=True)
-            if len(um) == 3:
-                p, lim = order3(*um)
-                print(f"observed order in h: {p:.2f}; Richardson limit U* = {lim:.6f}")
+            got = dict(zip(meshes, um))
+            triple = [(10, 2), (20, 4), (40, 8)]
+            if all(m in got for m in triple):
+                p, lim = order3(*(got[m] for m in triple))
+                print(f"observed order in h (10x2/20x4/40x8): {p:.2f}; "
+                      f"Richardson limit U* = {lim:.6f}")
             for (nx, ny), u in zip(meshes, um):
                 print(f"  {nx}x{ny}: {abs(u - um[-1]) / abs(um[-1]):.2%} from the finest mesh")
     return 0
