@@ -238,6 +238,7 @@ class Swimmer:
             self._dt_nominal = 2 * np.pi * tau / p.steps_per_period
         self._state = SwimmerState(0.0, float(p.phi0), float(p.field), 0, nodes.copy(),
                                    np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros(3))
+        self._drag_cache = None
         self.last_newton_iterations = 0
         self.last_factorizations = 0
         self.last_residuals = []
@@ -381,8 +382,10 @@ class Swimmer:
             if rn <= tol:
                 self.last_newton_iterations = it
                 return u, Q, drag, f_mag
-            # diverging: give up early, the caller cuts the step
+            # diverging or stalled: give up early, the caller cuts the step
             if it >= 2 and rn > 1e3 * max(self.last_residuals[0], tol):
+                return None
+            if it >= 6 and min(self.last_residuals[-6:]) > 0.5 * min(self.last_residuals[:-6]):
                 return None
             if it == p.max_newton_iterations:
                 return None
@@ -445,7 +448,12 @@ class Swimmer:
         st = self._state
         p = self.params
         X0 = st.positions
-        D = self._drag_matrix(X0)
+        # a retried (cut) step starts from the same configuration: reuse its D
+        if self._drag_cache is not None and np.array_equal(self._drag_cache[0], X0):
+            D = self._drag_cache[1]
+        else:
+            D = self._drag_matrix(X0)
+            self._drag_cache = (X0.copy(), D)
         phase = st.phase + st.direction * 2 * np.pi * p.frequency * dt
         B_vec = magnetics.field_vector(st.field, phase)
         # predictor: the film turned rigidly with the field about its axis and
@@ -456,7 +464,7 @@ class Swimmer:
         Rx = rotation_update(np.eye(3)[None], (dphi * ax)[None])[0]
         u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
         out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Rx[None] @ st.rotations)
-        if out is None and (dphi != 0 or np.any(st.velocity != 0)):
+        if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D)  # plain start
         if out is None:
             return False
@@ -474,16 +482,27 @@ class Swimmer:
                                    (c_new - c_old) / dt, st.steps + 1)
         return True
 
-    def _step(self, dt, depth=0):
-        if self._try_step(dt):
-            return
-        if depth >= self.params.max_step_cuts:
-            raise SwimmerConvergenceError(
-                f"Newton did not converge at t = {self.time:.6g} s even with dt = {dt:.3g} s "
-                f"after {depth} step cuts (max_step_cuts = {self.params.max_step_cuts}); "
-                "the swimmer is left at its last converged state", self.time, dt)
-        self._step(dt / 2, depth + 1)
-        self._step(dt / 2, depth + 1)
+    def _step(self, dt):
+        """Advance exactly ``dt``: a failed sub-step is halved, and after a success
+        the next sub-step doubles again (up to what is left), so a fast transient
+        costs a few short steps rather than the whole interval at that size."""
+        h_min = dt / 2.0**self.params.max_step_cuts
+        remaining, h = dt, dt
+        while remaining > 0:
+            h = min(h, remaining)
+            if remaining - h <= 1e-9 * dt:
+                h = remaining  # land exactly
+            if self._try_step(h):
+                remaining -= h
+                h *= 2.0
+            elif h <= h_min * (1 + 1e-9):
+                raise SwimmerConvergenceError(
+                    f"Newton did not converge at t = {self.time:.6g} s even with dt = {h:.3g} s "
+                    f"({self.params.max_step_cuts} halvings of {dt:.3g} s, max_step_cuts = "
+                    f"{self.params.max_step_cuts}); the swimmer is left at its last "
+                    "converged state", self.time, h)
+            else:
+                h /= 2.0
 
     def advance(self, duration, field=None, direction=None, callback=None):
         """Advance the film by ``duration`` seconds.

@@ -365,8 +365,11 @@ def test_bidirectional_imperfection_sets_handedness_when_phi0_is_symmetric():
         sim.advance(3 * p.period, direction=0)
         out[imp] = math.degrees(sim.twist_profile()[1][0])
     assert abs(out[0.0]) < 1e-6  # the symmetric state is an equilibrium
-    # the imperfection twists psi upward along x; the flipped end continues it
-    assert out[0.02] > 150.0, out
+    # The imperfection turns psi up along x, so the end at x = L (magnetized -y)
+    # points at 180 + 3.6 deg; the field along +y turns it further up (couple
+    # m x B = +sin(3.6 deg) about +x) to psi(L) ~ +180 deg, while the end at
+    # x = 0 stays aligned: theta(0) = psi(0) - psi(L) ~ -180 deg.
+    assert out[0.02] < -150.0, out
 
 
 def test_time_step_convergence_order_bidirectional():
