@@ -107,12 +107,8 @@ def log_so3(R):
     return out
 
 
-def jl_inverse(psi):
-    """Inverse left Jacobians (..., 3, 3) of SO(3) at rotation vectors psi (..., 3).
-
-    If ``R = exp(skew(psi))`` and the spatial spin of a variation is ``dphi``
-    (``dR = skew(dphi) R``), then ``dpsi = jl_inverse(psi) @ dphi``. Complex-safe.
-    """
+def _jl_inverse_eta(psi):
+    """``eta = (1 - (a/2) cot(a/2)) / a^2`` at ``a = |psi|`` (..., 1), series for small a."""
     a2 = _dot(psi, psi)
     small = np.abs(np.real(a2)) < 1e-2
     a2s = np.where(small, 1.0, a2)
@@ -120,7 +116,16 @@ def jl_inverse(psi):
     with np.errstate(invalid="ignore", divide="ignore"):
         eta_ex = (1.0 - 0.5 * a / np.tan(0.5 * a)) / a2s
     eta_se = 1.0 / 12.0 + a2 / 720.0 + a2 ** 2 / 30240.0 + a2 ** 3 / 1209600.0
-    eta = np.where(small, eta_se, eta_ex)[..., None, None]
+    return np.where(small, eta_se, eta_ex)
+
+
+def jl_inverse(psi):
+    """Inverse left Jacobians (..., 3, 3) of SO(3) at rotation vectors psi (..., 3).
+
+    If ``R = exp(skew(psi))`` and the spatial spin of a variation is ``dphi``
+    (``dR = skew(dphi) R``), then ``dpsi = jl_inverse(psi) @ dphi``. Complex-safe.
+    """
+    eta = _jl_inverse_eta(psi)[..., None, None]
     P = skew(psi)
     eye = np.eye(3, dtype=np.result_type(psi, float))
     return eye - 0.5 * P + eta * (P @ P)
@@ -131,13 +136,6 @@ def jl_inverse_transpose_apply(psi, m):
 
     ``Jl^-T = I + skew(psi) / 2 + eta skew(psi)^2``.
     """
-    a2 = _dot(psi, psi)
-    small = np.abs(np.real(a2)) < 1e-2
-    a2s = np.where(small, 1.0, a2)
-    a = np.sqrt(a2s)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        eta_ex = (1.0 - 0.5 * a / np.tan(0.5 * a)) / a2s
-    eta_se = 1.0 / 12.0 + a2 / 720.0 + a2 ** 2 / 30240.0 + a2 ** 3 / 1209600.0
-    eta = np.where(small, eta_se, eta_ex)[..., None]
+    eta = _jl_inverse_eta(psi)[..., None]
     pm = _cross(psi, m)
     return m + 0.5 * pm + eta * _cross(psi, pm)
