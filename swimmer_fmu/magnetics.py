@@ -34,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "skew",
     "field_vector",
     "element_frames",
     "element_moments",
@@ -42,19 +41,6 @@ __all__ = [
     "magnetic_forces",
     "magnetic_stiffness",
 ]
-
-
-def skew(v):
-    """Cross-product matrices (..., 3, 3) of vectors (..., 3): ``skew(a) @ b = a x b``."""
-    v = np.asarray(v)
-    S = np.zeros(v.shape[:-1] + (3, 3), dtype=v.dtype)
-    S[..., 0, 1] = -v[..., 2]
-    S[..., 0, 2] = v[..., 1]
-    S[..., 1, 0] = v[..., 2]
-    S[..., 1, 2] = -v[..., 0]
-    S[..., 2, 0] = -v[..., 1]
-    S[..., 2, 1] = v[..., 0]
-    return S
 
 
 def field_vector(magnitude, phase):

@@ -10,14 +10,19 @@ Each time step ``t -> t + dt`` (DESIGN.md section 2, "Coupling"):
 3. Newton iterations solve, for the translation increment ``u`` and the spatial
    nodal spins, the backward-Euler balance
 
-       f_int(x0 + u, R) + A^T D (u / dt) - f_mag(R, B(t + dt)) = 0
+       f_int(x0 + u, R) + A^T D (u / dt) - A^T f_mag(x0 + u, B(t + dt)) = 0
 
-   with the full tangent ``K_shell + A^T D A / dt - K_mag`` (material,
-   geometric and load-dependent magnetic stiffness); rotations are updated
+   (``A`` picks the translations; the magnetic couples act through the element
+   frames as nodal forces, see :mod:`swimmer_fmu.magnetics`) with the full
+   tangent ``K_shell + A^T (D / dt - K_mag) A`` (material, geometric and
+   load-dependent magnetic stiffness), starting from a predictor that turns the
+   film rigidly with the field; the factorized tangent is reused while the
+   residual falls fivefold per iteration; rotations are updated
    multiplicatively;
-4. a step whose Newton iteration fails is cut in halves, up to
-   ``max_step_cuts`` times; past that :class:`SwimmerConvergenceError` is raised
-   and the swimmer is left at its last converged state.
+4. a sub-step whose Newton iteration fails is halved, and after a success the
+   next one doubles again; past ``max_step_cuts`` halvings
+   :class:`SwimmerConvergenceError` is raised and the swimmer is left at its
+   last converged state.
 
 The convergence test is scale-free: residual forces are weighted by the film
 length and compared with the bending-moment scale ``G h^3 W / L``, so two
@@ -470,7 +475,6 @@ class Swimmer:
             return False
         u, Q, drag, f_mag = out
         X = X0 + u
-        c_old = self._weights @ X0
         c_new = self._weights @ X
         F = f_mag - drag.reshape(-1, 3)  # magnetic load + fluid force on the film
         net_f = F.sum(axis=0)
@@ -479,7 +483,7 @@ class Swimmer:
         self.equilibrium_residual = np.array([np.linalg.norm(net_f) * p.length / S,
                                               np.linalg.norm(net_t) / S])
         self._state = SwimmerState(st.time + dt, phase, st.field, st.direction, X, Q,
-                                   (c_new - c_old) / dt, st.steps + 1)
+                                   (c_new - c0) / dt, st.steps + 1)
         return True
 
     def _step(self, dt):
