@@ -31,7 +31,6 @@ here. (``resistance`` is the one command that reaches past ``solver`` and
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -42,52 +41,32 @@ import traceback
 import warnings
 
 from . import __version__
-from .params import DESIGNS, MESH_GRADINGS, SwimmerParameters
+from .params import VARIABLE, VARIABLES, SwimmerParameters
 
 __all__ = ["main", "build_parser", "Progress"]
 
-_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SwimmerParameters)}
+_DEFAULTS = {v.name: v.default for v in VARIABLES}
 
-# option, field, unit, description
-_PHYSICAL = [
-    ("--length", "length", "m", "film length L (along x)"),
-    ("--width", "width", "m", "film width W (along y)"),
-    ("--thickness", "thickness", "m", "film thickness h"),
-    ("--youngs-modulus", "youngs_modulus", "Pa", "Young's modulus E"),
-    ("--poisson-ratio", "poisson_ratio", "-", "Poisson ratio nu, in (-1, 0.5)"),
-    ("--viscosity", "viscosity", "Pa s", "fluid dynamic viscosity mu"),
-    ("--magnetization", "magnetization", "A/m",
-     "remanent magnetization M of the magnetic part(s)"),
-    ("--field", "field", "T", "field magnitude B"),
-    ("--frequency", "frequency", "Hz", "field rotation frequency f (omega = 2 pi f)"),
-    ("--magnetic-fraction", "magnetic_fraction", "-",
-     "L0/L, length fraction of one magnetic part ((0, 1] unidirectional, "
-     "(0, 0.5] bidirectional)"),
-]
-_NUMERICAL = [
-    ("--phi0", "phi0", "rad", float,
-     "initial field angle: B(0) = B (0, cos phi0, sin phi0); sets the handedness "
-     "of the bidirectional twist"),
-    ("--imperfection", "imperfection", "-", float,
-     "initial stress-free twist of the flat film, as a fraction of pi, in [0, 0.1)"),
-    ("--nx", "nx", "cells", int, "mesh cells along the length"),
-    ("--ny", "ny", "cells", int, "mesh cells across the width"),
-    ("--steps-per-period", "steps_per_period", "steps", int,
-     "time steps per field period (>= 4; >= 32 for production)"),
-    ("--newton-tol", "newton_tol", "-", float,
-     "relative residual tolerance of the Newton iterations, in (0, 1e-2]"),
-    ("--max-newton-iterations", "max_newton_iterations", "iterations", int,
-     "Newton iterations per step before the step is halved"),
-    ("--max-step-cuts", "max_step_cuts", "halvings", int,
-     "successive step halvings before the solver gives up"),
-]
-_OPTION_OF = {f: opt for opt, f, *_ in _PHYSICAL + _NUMERICAL}
-_OPTION_OF.update(design="--design", mesh_grading="--grading",
-                  fluid_number="--fluid-number", magnetic_number="--magnetic-number")
+def _unit_text(var):
+    """Unit as shown in help: "-" for dimensionless numbers, the count's noun for counts."""
+    if var.unit == "1":
+        return {"nx": "cells", "ny": "cells", "steps_per_period": "steps",
+                "max_newton_iterations": "iterations", "max_step_cuts": "halvings"}.get(
+                    var.name, "count")
+    return var.unit or "-"
+
+
+# options generated from the parameter table (params.VARIABLES): the physical
+# values, then the numerical settings; design and mesh_grading have choices
+_PHYSICAL = [v for v in VARIABLES if v.group == "physical"]
+_NUMERICAL = [v for v in VARIABLES if v.group == "numerical" and v.kind is not str]
+_OPTION_OF = {v.name: v.cli_option for v in VARIABLES}
+_OPTION_OF.update(fluid_number="--fluid-number", magnetic_number="--magnetic-number")
 
 # resistance defaults: the paper's film in water on the 20 x 4 cosine mesh
-_RES_DEFAULTS = {"length": 100e-6, "width": 20e-6, "viscosity": 1e-3,
-                 "nx": 20, "ny": 4, "grading": "cosine"}
+_RES_DEFAULTS = {"length": _DEFAULTS["length"], "width": _DEFAULTS["width"],
+                 "viscosity": _DEFAULTS["viscosity"], "nx": _DEFAULTS["nx"],
+                 "ny": _DEFAULTS["ny"], "grading": _DEFAULTS["mesh_grading"]}
 
 
 def _fmt_default(value):
@@ -115,11 +94,10 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 def _add_parameter_options(p):
     """Options that define SwimmerParameters (shared by simulate and info)."""
-    g = p.add_argument_group(
-        "design", "Magnetic layout (DESIGN section 1).")
-    g.add_argument("--design", choices=DESIGNS, default=_DEFAULTS["design"],
-                   help="one magnetic end (+y), or two ends magnetized +y and -y "
-                        f"(default {_DEFAULTS['design']})")
+    g = p.add_argument_group("design", "Magnetic layout.")
+    v = VARIABLE["design"]
+    g.add_argument(v.cli_option, choices=v.choices, default=v.default,
+                   help=f"{v.description} (default {v.default})")
     g = p.add_argument_group(
         "dimensionless input",
         "Give both --fluid-number and --magnetic-number to set the groups directly: the\n"
@@ -135,16 +113,19 @@ def _add_parameter_options(p):
                         f"the physical values, {SwimmerParameters().magnetic_number:.6g} for "
                         "the defaults)")
     g = p.add_argument_group("physical input", "SI units.")
-    for opt, field, unit, text in _PHYSICAL:
-        g.add_argument(opt, type=float, metavar="VALUE", dest=field,
-                       help=f"{text} ({unit}, default {_fmt_default(_DEFAULTS[field])})")
+    for v in _PHYSICAL:
+        g.add_argument(v.cli_option, type=float, metavar="VALUE", dest=v.name,
+                       help=f"{v.description} ({_unit_text(v)}, {v.range_text}; default "
+                            f"{_fmt_default(v.default)})")
     g = p.add_argument_group("numerical settings")
-    for opt, field, unit, typ, text in _NUMERICAL:
-        g.add_argument(opt, type=typ, metavar="N" if typ is int else "VALUE", dest=field,
-                       help=f"{text} ({unit}, default {_fmt_default(_DEFAULTS[field])})")
-    g.add_argument("--grading", choices=MESH_GRADINGS, dest="mesh_grading",
-                   help="mesh spacing along x and y; cosine refines toward the edges "
-                        f"(default {_DEFAULTS['mesh_grading']})")
+    for v in _NUMERICAL:
+        g.add_argument(v.cli_option, type=v.kind, metavar="N" if v.kind is int else "VALUE",
+                       dest=v.name,
+                       help=f"{v.description} ({_unit_text(v)}, {v.range_text}; default "
+                            f"{_fmt_default(v.default)})")
+    v = VARIABLE["mesh_grading"]
+    g.add_argument(v.cli_option, choices=v.choices, dest=v.name,
+                   help=f"{v.description} (default {v.default})")
 
 
 def build_parser():
@@ -219,7 +200,7 @@ def build_parser():
                    help=f"mesh cells along the length (cells, >= 1; default {d['nx']})")
     p.add_argument("--ny", type=int, default=d["ny"], metavar="N",
                    help=f"mesh cells across the width (cells, >= 1; default {d['ny']})")
-    p.add_argument("--grading", choices=MESH_GRADINGS, default=d["grading"],
+    p.add_argument("--grading", choices=VARIABLE["mesh_grading"].choices, default=d["grading"],
                    help="mesh spacing; cosine refines toward the edges, where the "
                         f"traction is singular (default {d['grading']})")
     p.add_argument("--refine", type=int, default=0, metavar="K",
@@ -259,8 +240,8 @@ def _parameter_error(parser, exc):
 
 def _build_params(args, parser):
     """SwimmerParameters from the parsed options (parser.error on a bad combination)."""
-    given = {f: getattr(args, f) for _, f, *_ in _PHYSICAL + _NUMERICAL
-             if getattr(args, f) is not None}
+    given = {v.name: getattr(args, v.name) for v in _PHYSICAL + _NUMERICAL
+             if getattr(args, v.name) is not None}
     if args.mesh_grading is not None:
         given["mesh_grading"] = args.mesh_grading
     fn, mn = args.fluid_number, args.magnetic_number

@@ -54,34 +54,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["SwimmerParameters", "DESIGNS", "MESH_GRADINGS"]
+__all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
+           "MESH_GRADINGS"]
 
 DESIGNS = ("bidirectional", "unidirectional")
 MESH_GRADINGS = ("uniform", "cosine")
-
-# (field name, lower, lower inclusive, upper, upper inclusive) for float fields
-_FLOAT_RANGES = {
-    "length": (0.0, False, math.inf, False),
-    "width": (0.0, False, math.inf, False),
-    "thickness": (0.0, False, math.inf, False),
-    "youngs_modulus": (0.0, False, math.inf, False),
-    "poisson_ratio": (-1.0, False, 0.5, False),
-    "viscosity": (0.0, False, math.inf, False),
-    "magnetization": (0.0, True, math.inf, False),
-    "field": (0.0, True, math.inf, False),
-    "frequency": (0.0, True, math.inf, False),
-    "phi0": (-math.inf, False, math.inf, False),
-    "imperfection": (0.0, True, 0.1, False),
-    "newton_tol": (0.0, False, 1e-2, True),
-}
-# int fields: minimum
-_INT_MINIMA = {
-    "nx": 1,
-    "ny": 1,
-    "steps_per_period": 4,
-    "max_newton_iterations": 1,
-    "max_step_cuts": 0,
-}
 
 
 def _range_text(lo, lo_in, hi, hi_in):
@@ -119,6 +96,140 @@ def _check_int(name, value, minimum):
 def _is_integer(value):
     """True for integer-like scalars (e.g. numpy integers), without importing numpy."""
     return hasattr(value, "__index__") and not isinstance(value, float)
+
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One row of the parameter table: what a field is, its unit, range and default.
+
+    The table :data:`VARIABLES` is the single source of the parameters' names,
+    units, ranges, defaults and help texts: :class:`SwimmerParameters` takes its
+    defaults and validation from it, ``__str__`` its labels and units, the command
+    line its options and help, and the FMU its parameter variables.
+
+    Attributes
+    ----------
+    name : str
+        Field name (also the FMU variable name).
+    kind : {float, int, str}
+    default : float, int or str
+    unit : str
+        SI unit as written in help texts ("m", "Pa s", "A/m", ...); "" for a
+        dimensionless number, "1" for a count.
+    description : str
+        One-line help text (no unit, no default: those are added where shown).
+    symbol : str
+        Short label for summaries (e.g. "L", "E"), may be "".
+    group : {'design', 'physical', 'numerical'}
+    lower, upper : float
+        Range of a number (``inf`` for none).
+    lower_inclusive, upper_inclusive : bool
+    choices : tuple of str
+        Allowed values of a string.
+    option : str
+        Command-line option (default ``--`` + name with dashes).
+    """
+
+    name: str
+    kind: type
+    default: object
+    unit: str
+    description: str
+    symbol: str = ""
+    group: str = "physical"
+    lower: float = -math.inf
+    lower_inclusive: bool = False
+    upper: float = math.inf
+    upper_inclusive: bool = False
+    choices: tuple = ()
+    option: str = ""
+
+    @property
+    def cli_option(self):
+        """The command-line option of this variable (``--nx``, ``--grading``, ...)."""
+        return self.option or "--" + self.name.replace("_", "-")
+
+    @property
+    def range_text(self):
+        """Allowed values in words (``"finite and > 0"``, ``"one of ..."``)."""
+        if self.kind is str:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is int:
+            return f"an integer >= {int(self.lower)}"
+        return _range_text(self.lower, self.lower_inclusive, self.upper, self.upper_inclusive)
+
+    def validate(self, value):
+        """``value`` converted to the variable's kind; ``ValueError`` naming it if invalid."""
+        if self.kind is str:
+            if not isinstance(value, str) or value not in self.choices:
+                raise ValueError(f"{self.name} must be one of {self.choices}, got {value!r}")
+            return value
+        if self.kind is int:
+            return _check_int(self.name, value, int(self.lower))
+        return _check_float(self.name, value, self.lower, self.lower_inclusive,
+                            self.upper, self.upper_inclusive)
+
+
+#: The parameter table (order = field order of :class:`SwimmerParameters`).
+VARIABLES = (
+    Variable("design", str, "bidirectional", "",
+             "magnetic layout: one magnetic end magnetized +y (unidirectional), or two "
+             "ends magnetized +y and -y (bidirectional)",
+             group="design", choices=DESIGNS),
+    Variable("length", float, 100e-6, "m", "film length along x", "L", lower=0.0),
+    Variable("width", float, 20e-6, "m", "film width along y", "W", lower=0.0),
+    Variable("thickness", float, 2e-6, "m", "film thickness", "h", lower=0.0),
+    Variable("youngs_modulus", float, 490.6e3, "Pa", "Young's modulus of the film", "E",
+             lower=0.0),
+    Variable("poisson_ratio", float, 0.3, "", "Poisson ratio of the film", "nu",
+             lower=-1.0, upper=0.5),
+    Variable("viscosity", float, 1e-3, "Pa s", "dynamic viscosity of the fluid", "mu",
+             lower=0.0),
+    Variable("magnetization", float, 6e5 * math.pi, "A/m",
+             "remanent magnetization of the magnetic part(s)", "M",
+             lower=0.0, lower_inclusive=True),
+    Variable("magnetic_fraction", float, 0.05, "",
+             "L0/L, length fraction of one magnetic part ((0, 1] unidirectional, "
+             "(0, 0.5] bidirectional)", "L0/L", lower=0.0, upper=1.0, upper_inclusive=True),
+    Variable("field", float, 0.1, "T", "magnitude of the rotating magnetic field", "B",
+             lower=0.0, lower_inclusive=True),
+    Variable("frequency", float, 100.0, "Hz",
+             "rotation frequency of the field about +x (omega = 2 pi frequency)", "f",
+             lower=0.0, lower_inclusive=True),
+    Variable("phi0", float, 0.5 * math.pi, "rad",
+             "initial field angle: B(0) = B (0, cos phi0, sin phi0); sets the handedness "
+             "of the bidirectional twist", group="numerical"),
+    Variable("imperfection", float, 0.0, "",
+             "initial stress-free twist of the flat film, as a fraction of pi", "",
+             group="numerical", lower=0.0, lower_inclusive=True, upper=0.1),
+    Variable("nx", int, 20, "1", "mesh cells along the length", group="numerical",
+             lower=1),
+    Variable("ny", int, 4, "1", "mesh cells across the width", group="numerical", lower=1),
+    Variable("mesh_grading", str, "cosine", "",
+             "mesh spacing along x and y; cosine refines toward the edges, where the "
+             "fluid traction is singular", group="numerical", choices=MESH_GRADINGS,
+             option="--grading"),
+    Variable("steps_per_period", int, 32, "1",
+             "time steps per field period (>= 32 for production)", group="numerical",
+             lower=4),
+    Variable("newton_tol", float, 1e-8, "",
+             "relative residual tolerance of the Newton iterations", group="numerical",
+             lower=0.0, upper=1e-2, upper_inclusive=True),
+    Variable("max_newton_iterations", int, 25, "1",
+             "Newton iterations per step before the step is halved", group="numerical",
+             lower=1),
+    Variable("max_step_cuts", int, 20, "1",
+             "successive step halvings before the solver gives up", group="numerical",
+             lower=0),
+)
+
+#: The table by field name.
+VARIABLE = {v.name: v for v in VARIABLES}
+
+
+def _default(name):
+    return VARIABLE[name].default
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,37 +296,30 @@ class SwimmerParameters:
     (10.0, 5.0)
     """
 
-    design: str = "bidirectional"
-    length: float = 100e-6
-    width: float = 20e-6
-    thickness: float = 2e-6
-    youngs_modulus: float = 490.6e3
-    poisson_ratio: float = 0.3
-    viscosity: float = 1e-3
-    magnetization: float = 6e5 * math.pi
-    magnetic_fraction: float = 0.05
-    field: float = 0.1
-    frequency: float = 100.0
-    phi0: float = 0.5 * math.pi
-    imperfection: float = 0.0
-    nx: int = 20
-    ny: int = 4
-    mesh_grading: str = "cosine"
-    steps_per_period: int = 32
-    newton_tol: float = 1e-8
-    max_newton_iterations: int = 25
-    max_step_cuts: int = 20
+    design: str = _default("design")
+    length: float = _default("length")
+    width: float = _default("width")
+    thickness: float = _default("thickness")
+    youngs_modulus: float = _default("youngs_modulus")
+    poisson_ratio: float = _default("poisson_ratio")
+    viscosity: float = _default("viscosity")
+    magnetization: float = _default("magnetization")
+    magnetic_fraction: float = _default("magnetic_fraction")
+    field: float = _default("field")
+    frequency: float = _default("frequency")
+    phi0: float = _default("phi0")
+    imperfection: float = _default("imperfection")
+    nx: int = _default("nx")
+    ny: int = _default("ny")
+    mesh_grading: str = _default("mesh_grading")
+    steps_per_period: int = _default("steps_per_period")
+    newton_tol: float = _default("newton_tol")
+    max_newton_iterations: int = _default("max_newton_iterations")
+    max_step_cuts: int = _default("max_step_cuts")
 
     def __post_init__(self):
-        if self.design not in DESIGNS:
-            raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
-        if self.mesh_grading not in MESH_GRADINGS:
-            raise ValueError(f"mesh_grading must be one of {MESH_GRADINGS}, "
-                             f"got {self.mesh_grading!r}")
-        for name, rng in _FLOAT_RANGES.items():
-            object.__setattr__(self, name, _check_float(name, getattr(self, name), *rng))
-        for name, minimum in _INT_MINIMA.items():
-            object.__setattr__(self, name, _check_int(name, getattr(self, name), minimum))
+        for var in VARIABLES:
+            object.__setattr__(self, var.name, var.validate(getattr(self, var.name)))
         hi = 0.5 if self.design == "bidirectional" else 1.0
         object.__setattr__(self, "magnetic_fraction", _check_float(
             "magnetic_fraction", self.magnetic_fraction, 0.0, False, hi, True))
@@ -421,26 +525,15 @@ class SwimmerParameters:
         return cls(**dict(data))
 
     def __str__(self):
-        rows = [
-            ("design", self.design, ""),
-            ("length L", f"{self.length:.6g}", "m"),
-            ("width W", f"{self.width:.6g}", "m"),
-            ("thickness h", f"{self.thickness:.6g}", "m"),
-            ("Young's modulus E", f"{self.youngs_modulus:.6g}", "Pa"),
-            ("Poisson ratio nu", f"{self.poisson_ratio:.6g}", ""),
+        rows = []
+        for var in VARIABLES:
+            value = getattr(self, var.name)
+            text = f"{value:.6g}" if var.kind is float else str(value)
+            label = var.name + (f" {var.symbol}" if var.symbol else "")
+            rows.append((label, text, var.unit if var.unit not in ("", "1") else ""))
+        rows += [
             ("shear modulus G", f"{self.shear_modulus:.6g}", "Pa"),
-            ("viscosity mu", f"{self.viscosity:.6g}", "Pa s"),
-            ("magnetization M", f"{self.magnetization:.6g}", "A/m"),
-            ("magnetic fraction L0/L", f"{self.magnetic_fraction:.6g}", ""),
-            ("field B", f"{self.field:.6g}", "T"),
-            ("frequency", f"{self.frequency:.6g}", "Hz"),
             ("omega", f"{self.omega:.6g}", "rad/s"),
-            ("phi0", f"{self.phi0:.6g}", "rad"),
-            ("imperfection", f"{self.imperfection:.6g}", ""),
-            ("mesh", f"nx = {self.nx}, ny = {self.ny}, {self.mesh_grading}", ""),
-            ("steps per period", f"{self.steps_per_period}", ""),
-            ("Newton", f"tol {self.newton_tol:g}, max {self.max_newton_iterations} it, "
-                       f"max {self.max_step_cuts} step cuts", ""),
             ("fluid number Fn", f"{self.fluid_number:.6g}", ""),
             ("magnetic number Mn", f"{self.magnetic_number:.6g}", ""),
             ("responsiveness M*", f"{self.responsiveness:.6g}", ""),

@@ -1,5 +1,6 @@
 """Tests of swimmer_fmu.params: validation, dimensionless groups, round trips."""
 
+import dataclasses
 import json
 import math
 
@@ -247,3 +248,43 @@ def test_str_is_readable_summary():
     for word in ("Fn", "Mn", "M*", "bidirectional", "Pa s", "A/m", " T", "Hz", "m/s"):
         assert word in s, word
     assert "0.998957" in s and "299.687" in s
+
+
+# ------------------------------------------------------------ the variable table
+
+def test_table_is_the_source_of_fields_defaults_and_validation():
+    from swimmer_fmu.params import VARIABLES
+
+    fields = dataclasses.fields(SwimmerParameters)
+    assert [f.name for f in fields] == [v.name for v in VARIABLES]
+    p = SwimmerParameters()
+    for v in VARIABLES:
+        assert getattr(p, v.name) == v.default and type(getattr(p, v.name)) is v.kind, v.name
+        if v.kind is str:
+            with pytest.raises(ValueError, match=v.name):
+                SwimmerParameters(**{v.name: "no-such-choice"})
+        elif math.isfinite(v.lower):
+            bad = v.lower - 1 if v.kind is int or v.lower_inclusive else v.lower
+            with pytest.raises(ValueError, match=v.name):
+                SwimmerParameters(**{v.name: bad})
+
+
+def test_every_parameter_in_str_cli_and_table_with_the_same_unit_and_default():
+    from swimmer_fmu import cli
+    from swimmer_fmu.params import VARIABLES
+
+    text = str(SwimmerParameters())
+    helps = {s: a for a in cli.build_parser().subcommands["simulate"]._actions
+             for s in a.option_strings}
+    for v in VARIABLES:
+        line = next(ln for ln in text.splitlines() if ln.split()[0] == v.name)
+        shown = f"{v.default:.6g}" if v.kind is float else str(v.default)
+        assert shown in line, (v.name, line)
+        if v.unit not in ("", "1"):
+            assert line.endswith(" " + v.unit), (v.name, line)
+        action = helps[v.cli_option]
+        assert action.dest == v.name
+        default = f"{v.default:.6g}" if v.kind is float else str(v.default)
+        assert f"default {default}" in action.help, (v.name, action.help)
+        if v.unit not in ("", "1"):
+            assert f"({v.unit}," in action.help, (v.name, action.help)
