@@ -8,21 +8,35 @@ Each time step ``t -> t + dt`` (DESIGN.md section 2, "Coupling"):
 2. the field phase is integrated, ``phi <- phi + s omega dt`` (never reset), and
    the field at the end of the step is ``B (0, cos phi, sin phi)``;
 3. Newton iterations solve, for the translation increment ``u`` and the spatial
-   nodal spins, the backward-Euler balance
+   nodal spins, the implicit balance at the end of the step
 
-       f_int(x0 + u, R) + A^T D (u / dt) - A^T f_mag(x0 + u, B(t + dt)) = 0
+       f_int(x0 + u, R) + A^T D' v(u) - A^T f_mag(x0 + u, B(t + dt)) = 0
 
    (``A`` picks the translations; the magnetic couples act through the element
-   frames as nodal forces, see :mod:`swimmer_fmu.magnetics`) with the full
-   tangent ``K_shell + A^T (D / dt - K_mag) A`` (material, geometric and
-   load-dependent magnetic stiffness), starting from a predictor that turns the
-   film rigidly with the field; the factorized tangent is reused while the
-   residual falls fivefold per iteration; rotations are updated
+   frames as nodal forces, see :mod:`swimmer_fmu.magnetics`). Default
+   integrator ``'corotating'``: backward Euler in the frame that turns with the
+   field about the x-axis by ``dphi`` over the step (rotation ``Rx``,
+   ``Omega = dphi / dt e_x``): ``v = Omega x x + (x - Rx x0) / dt`` and
+   ``D' = P D(x0) P^T``, the drag matrix of the start configuration turned by
+   ``Rx`` (the Stokes operator is objective). It is first-order consistent like
+   backward Euler, but a film that turns rigidly with the field and translates
+   along x (the periodic state of both designs) is integrated exactly at any
+   step size: the period-averaged speed does not depend on dt, only the
+   transients do. ``'backward_euler'``: ``v = u / dt`` and ``D' = D(x0)``, the
+   original laboratory-frame scheme, whose O(dt^2) chord error (1.1 % at 32
+   steps per period) made 32 steps the old default;
+4. the tangent ``K_shell + A^T (D' (I / dt + [Omega x]) - K_mag) A`` (material,
+   geometric and load-dependent magnetic stiffness) is factorized in units
+   equilibrated by the film length; the predictor turns the film with the
+   field; the factorized tangent is reused while the residual falls fivefold
+   per iteration, and (corotating) carried to the next step turned with the
+   field (the tangent is objective too); rotations are updated
    multiplicatively;
-4. a sub-step whose Newton iteration fails is halved, and after a success the
+5. a sub-step whose Newton iteration fails is halved, and after a success the
    next one doubles again; past ``max_step_cuts`` halvings
    :class:`SwimmerConvergenceError` is raised and the swimmer is left at its
-   last converged state.
+   last converged state. BLAS runs on one thread while stepping (threadpoolctl)
+   unless ``blas_threads`` says otherwise.
 
 The convergence test is scale-free: residual forces are weighted by the film
 length and compared with the bending-moment scale ``G h^3 W / L``, so two
@@ -39,13 +53,23 @@ from dataclasses import dataclass, field as dc_field
 import numpy as np
 import scipy.linalg as sla
 
+try:  # BLAS thread control; optional so that hosts with only numpy and scipy work
+    from threadpoolctl import threadpool_limits as _threadpool_limits
+except ImportError:  # pragma: no cover
+    _threadpool_limits = None
+
 from . import magnetics
 from .mesh import film_mesh
 from .params import SwimmerParameters
 from .shell import ShellModel, rotation_update
 from .stokes import single_layer_matrix, traction_force_matrix
 
-__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError"]
+__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
+           "INTEGRATORS"]
+
+#: Time integrators: backward Euler in the frame that turns with the field about the
+#: x-axis (default), or in the laboratory frame (the original scheme).
+INTEGRATORS = ("corotating", "backward_euler")
 
 
 class SwimmerConvergenceError(RuntimeError):
@@ -145,6 +169,17 @@ class SimulationResult:
                 w.writerow([repr(float(v)) for v in row])
 
 
+def _rotation_x(angle):
+    """Rotation matrix (3, 3) by ``angle`` (rad) about +x."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _skew(v):
+    """Skew matrix (3, 3) of v (3,): ``_skew(a) @ b = a x b``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def _check_field(value):
     try:
         v = float(value)
@@ -172,6 +207,14 @@ class Swimmer:
     ----------
     params : SwimmerParameters
         Physical parameters, mesh and solver settings (SI units).
+    integrator : {'corotating', 'backward_euler'}
+        Time integrator (:meth:`_try_step`): backward Euler in the frame turning
+        with the field (default; the periodic state is then independent of the
+        step size) or in the laboratory frame (the original scheme).
+    blas_threads : int or None
+        BLAS threads while stepping (threadpoolctl, if installed); default 1,
+        which keeps a step steady when other processes load the cores. None
+        leaves the process setting alone.
 
     Notes
     -----
@@ -179,7 +222,16 @@ class Swimmer:
     processes). Nothing is printed; long runs report through ``callback``.
     """
 
-    def __init__(self, params: SwimmerParameters):
+    def __init__(self, params: SwimmerParameters, *, integrator="corotating", blas_threads=1):
+        if blas_threads is not None and (isinstance(blas_threads, bool) or
+                                         not isinstance(blas_threads, (int, np.integer))
+                                         or blas_threads < 1):
+            raise ValueError(f"blas_threads must be None or an integer >= 1, "
+                             f"got {blas_threads!r}")
+        self.blas_threads = None if blas_threads is None else int(blas_threads)
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        self.integrator = integrator
         if not isinstance(params, SwimmerParameters):
             raise TypeError(f"params must be a SwimmerParameters, got {type(params).__name__}")
         self.params = p = params
@@ -244,6 +296,8 @@ class Swimmer:
         self._state = SwimmerState(0.0, float(p.phi0), float(p.field), 0, nodes.copy(),
                                    np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros(3))
         self._drag_cache = None
+        self._tangent_cache = None
+        self._used_cached_tangent = False
         self.last_newton_iterations = 0
         self.last_factorizations = 0
         self.last_residuals = []
@@ -294,6 +348,7 @@ class Swimmer:
 
     def get_state(self):
         """A deep copy of the full solver state (:class:`SwimmerState`)."""
+        self._tangent_cache = None  # so that a restored run repeats this one exactly
         return self._state.copy()
 
     def set_state(self, state):
@@ -305,6 +360,7 @@ class Swimmer:
             raise ValueError(f"state is for another mesh: positions {state.positions.shape}, "
                              f"expected ({self.n_nodes}, 3)")
         self._state = state.copy()
+        self._tangent_cache = None
 
     # --------------------------------------------------------------- geometry
     def twist_profile(self):
@@ -352,12 +408,16 @@ class Swimmer:
         return float(-lag if self._state.direction < 0 else lag)
 
     # ------------------------------------------------------------ time steps
-    def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None):
-        """Newton iterations of one backward-Euler step; None when they fail.
+    def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None, frame=None):
+        """Newton iterations of one implicit step; None when they fail.
 
+        The drag acts on the nodal velocity ``v = w0 + u / dt + spin x u``
+        (``frame = (w0, spin)``; plain backward Euler: ``w0 = 0, spin = 0``).
         The factorized tangent is reused while the residual falls at least
         fivefold per iteration (a chord step costs one residual and one pair of
-        triangular solves); otherwise it is rebuilt at the current iterate.
+        triangular solves); otherwise it is rebuilt at the current iterate. The
+        first iteration may start from the tangent of an earlier step, turned
+        with the field (see :meth:`_cached_tangent`).
         """
         p = self.params
         n = self.n_nodes
@@ -369,7 +429,16 @@ class Swimmer:
         self.last_residuals = []
         self.last_factorizations = 0
         tdof, rdof = self._tdof, self._rdof
+        if frame is None:
+            w0, spin = np.zeros((n, 3)), np.zeros(3)
+        else:
+            w0, spin = frame
+        turn = None
         lu, rn_prev = None, math.inf
+        cached = self._cached_tangent(dt, B_vec, spin)
+        if cached is not None:
+            lu, turn = cached
+        self._used_cached_tangent = cached is not None
         for it in range(p.max_newton_iterations + 1):
             X = X0 + u
             t0 = _time.perf_counter()
@@ -378,7 +447,10 @@ class Swimmer:
             self.timings["shell_assembly"] += t1 - t0
             f_mag = magnetics.magnetic_forces(X, self._mag_tri, self._mag_m, B_vec)
             r = np.array(f_int, float, copy=True)
-            drag = D @ u.ravel() / dt
+            vel = w0 + u / dt
+            if spin[0] != 0.0:
+                vel += np.cross(spin, u)
+            drag = D @ vel.ravel()
             r[tdof] += drag - f_mag.ravel()
             if not np.all(np.isfinite(r)):
                 return None
@@ -395,13 +467,20 @@ class Swimmer:
             if it == p.max_newton_iterations:
                 return None
             if lu is None or rn > 0.2 * rn_prev:
-                lu = self._factor_tangent(X, Q, D / dt, B_vec)
+                lu = self._factor_tangent(X, Q, D, dt, spin, B_vec)
+                turn = None
                 if lu is None:
                     return None
             rn_prev = rn
             t2 = _time.perf_counter()
             sc = self._dof_scale
-            delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
+            rhs = sc * r
+            if turn is not None:  # tangent of an earlier step, turned with the field
+                rhs = (rhs.reshape(-1, 3) @ turn).ravel()
+            delta = sla.lu_solve(lu, rhs, check_finite=False)
+            if turn is not None:
+                delta = (delta.reshape(-1, 3) @ turn.T).ravel()
+            delta *= -sc
             self.timings["newton_solve"] += _time.perf_counter() - t2
             if not np.all(np.isfinite(delta)):
                 return None
@@ -409,16 +488,45 @@ class Swimmer:
             Q = rotation_update(Q, delta[rdof].reshape(n, 3))
         return None
 
-    def _factor_tangent(self, X, Q, A, B_vec):
+    def _cached_tangent(self, dt, B_vec, spin):
+        """The LU of an earlier step's tangent and the rotation that carries it here.
+
+        The coupled tangent is objective: turning the film and the field by a
+        rotation ``R`` about x turns the tangent into ``P K P^T`` (``P`` applies
+        ``R`` to every nodal translation and spin). A tangent factorized at an
+        earlier step with the same dt, field magnitude and spin is therefore, in
+        a periodic (rigidly turning) state, the exact tangent of this step seen
+        in the frame turned by the field angle between the two steps. Returns
+        ``(lu, R)`` or None. Used for the first Newton iteration only; the
+        residual test of :meth:`_newton` rebuilds it if it does not serve.
+        """
+        c = self._tangent_cache
+        if c is None or self.integrator != "corotating":
+            return None
+        lu, dt_c, B_c, spin_c = c
+        bc, bn = np.linalg.norm(B_c), np.linalg.norm(B_vec)
+        if not (abs(dt_c - dt) <= 1e-12 * dt and abs(bc - bn) <= 1e-12 * max(bn, 1e-300)
+                and np.array_equal(spin_c, spin)) or bn == 0.0:
+            return None
+        # angle from the cached field to this one, about +x
+        ang = math.atan2(B_c[1] * B_vec[2] - B_c[2] * B_vec[1],
+                         B_c[1] * B_vec[1] + B_c[2] * B_vec[2])
+        return lu, _rotation_x(ang)
+
+    def _factor_tangent(self, X, Q, D, dt, spin, B_vec):
         """LU factors of the coupled tangent at (X, Q), units equilibrated.
 
-        The tangent is ``K_shell + P_t^T (D / dt - K_mag) P_t`` (6N, 6N); rows
-        and columns of translations are scaled by the film length so that its
-        entries are commensurate. ``A`` is ``D / dt`` (3N, 3N); it is modified.
+        The tangent is ``K_shell + P_t^T (D (I / dt + [spin x]) - K_mag) P_t``
+        (6N, 6N); rows and columns of translations are scaled by the film length
+        so that its entries are commensurate.
         """
         t0 = _time.perf_counter()
         _, K = self.shell.forces(X, Q, tangent=True)
         t1 = _time.perf_counter()
+        A = D / dt
+        if spin[0] != 0.0:
+            n3 = D.shape[0]
+            A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
         Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
         np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
         Kt = K.toarray()
@@ -436,23 +544,38 @@ class Swimmer:
         self.timings["tangent_assembly"] += t2 - t1
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
+        self._tangent_cache = (lu, dt, np.array(B_vec, float), np.array(spin, float))
         return lu
 
     def _drag_matrix(self, X):
         t0 = _time.perf_counter()
         G = single_layer_matrix(X, self.triangles, self.params.viscosity)
         t1 = _time.perf_counter()
-        lu = sla.lu_factor(G, check_finite=False)
+        lu = sla.lu_factor(G, overwrite_a=True, check_finite=False)
         D = sla.lu_solve(lu, self._mt, trans=1, check_finite=False).T
         self.timings["fluid_assembly"] += t1 - t0
         self.timings["fluid_factorization"] += _time.perf_counter() - t1
         return D
 
     def _try_step(self, dt):
-        """One backward-Euler step from the current state; True on success."""
+        """One implicit step from the current state; True on success.
+
+        ``integrator='corotating'``: backward Euler written in the frame that
+        turns with the field about the x-axis (angle ``dphi`` over the step):
+        the nodal velocity at the end of the step is
+        ``v = Omega x X + (X - R X0) / dt`` (``R`` the rotation by ``dphi``,
+        ``Omega = dphi / dt e_x``), and the drag matrix is that of the start
+        configuration turned by ``R``, ``P D(X0) P^T`` (the Stokes operator is
+        objective). Same first-order consistency as backward Euler in the
+        laboratory frame, but a film turning rigidly with the field and
+        translating along x is integrated exactly at any step size, so the
+        periodic state does not depend on dt. ``'backward_euler'``:
+        ``v = (X - X0) / dt`` with ``D(X0)`` (the original scheme).
+        """
         st = self._state
         p = self.params
         X0 = st.positions
+        n = self.n_nodes
         # a retried (cut) step starts from the same configuration: reuse its D
         if self._drag_cache is not None and np.array_equal(self._drag_cache[0], X0):
             D = self._drag_cache[1]
@@ -461,16 +584,33 @@ class Swimmer:
             self._drag_cache = (X0.copy(), D)
         phase = st.phase + st.direction * 2 * np.pi * p.frequency * dt
         B_vec = magnetics.field_vector(st.field, phase)
-        # predictor: the film turned rigidly with the field about its axis and
-        # moving on at its last velocity (exact for a periodic rigid rotation)
         dphi = phase - st.phase
+        Rx = _rotation_x(dphi)
+        frame = None
+        if self.integrator == "corotating" and dphi != 0.0:
+            n3 = 3 * n
+            Dt = (Rx @ D.reshape(n, 3, n3)).reshape(n3, n, 3) @ Rx.T
+            D = Dt.reshape(n3, n3)
+            spin = np.array([dphi / dt, 0.0, 0.0])
+            frame = (np.cross(spin, X0) + (X0 - X0 @ Rx.T) / dt, spin)
         c0 = self._weights @ X0
-        ax = np.array([1.0, 0.0, 0.0])
-        Rx = rotation_update(np.eye(3)[None], (dphi * ax)[None])[0]
-        u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
-        out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Rx[None] @ st.rotations)
+        if frame is None:
+            # predictor: the film turned rigidly with the field about its axis and
+            # moving on at its last velocity (exact for a periodic rigid rotation)
+            u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
+        else:
+            # predictor: the film turned with the field about the x-axis and moving
+            # on at the centroid's last velocity seen in the turning frame (taking
+            # the last step to be like this one): exact in a periodic state
+            drift = (c0 - c0 @ Rx.T) / dt + st.velocity @ Rx.T
+            u0 = X0 @ Rx.T + dt * (drift @ Rx.T) - X0
+        Qs = Rx[None] @ st.rotations
+        out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
+        if out is None and self._used_cached_tangent:
+            self._tangent_cache = None  # a stale tangent: retry with a fresh one
+            out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
-            out = self._newton(dt, B_vec, X0, st.rotations, D)  # plain start
+            out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
         if out is None:
             return False
         u, Q, drag, f_mag = out
@@ -489,7 +629,17 @@ class Swimmer:
     def _step(self, dt):
         """Advance exactly ``dt``: a failed sub-step is halved, and after a success
         the next sub-step doubles again (up to what is left), so a fast transient
-        costs a few short steps rather than the whole interval at that size."""
+        costs a few short steps rather than the whole interval at that size.
+
+        BLAS runs on ``blas_threads`` threads meanwhile (threadpoolctl): the dense
+        systems here are small, and threads that contend with other processes
+        slow a small LU down many times over."""
+        if self.blas_threads is not None and _threadpool_limits is not None:
+            with _threadpool_limits(limits=self.blas_threads, user_api="blas"):
+                return self._substeps(dt)
+        return self._substeps(dt)
+
+    def _substeps(self, dt):
         h_min = dt / 2.0**self.params.max_step_cuts
         remaining, h = dt, dt
         while remaining > 0:

@@ -180,13 +180,14 @@ def _rigid_case(omega_ratio, steps, nx=8, ny=2):
 
 
 def test_rigid_limit_phase_lag_below_step_out():
-    """sin(lag) = omega / omega_so; the error is the O(dt^2) chord effect of the
-    implicit step (sin(d phi)/d phi - 1 = -0.64 % at 32 steps per period).
-    Measured: -0.83 % (32), -0.19 % (64), -0.034 % (128 steps per period)."""
+    """sin(lag) = omega / omega_so; with backward Euler in the laboratory frame the
+    error is the O(dt^2) chord effect of the implicit step (sin(d phi)/d phi - 1 =
+    -0.64 % at 32 steps per period). Measured: -0.83 % (32), -0.19 % (64),
+    -0.034 % (128 steps per period)."""
     errs = []
     for steps in (32, 64):
         p, omega_so = _rigid_case(0.5, steps)
-        sim = Swimmer(p)
+        sim = Swimmer(p, integrator="backward_euler")
         out = sim.run(cycles=3)
         assert out.theta_max[-1] < 0.01  # rigid indeed
         # steady: the lag no longer changes over the last period
@@ -195,6 +196,25 @@ def test_rigid_limit_phase_lag_below_step_out():
         assert out.phase_lag[-1] == pytest.approx(expected, rel=0.03)
         errs.append(abs(out.phase_lag[-1] / expected - 1))
     assert math.log2(errs[0] / errs[1]) > 1.5, errs
+
+
+def test_rigid_limit_phase_lag_corotating_has_no_chord_error():
+    """The default integrator (backward Euler in the frame turning with the field)
+    integrates a film turning rigidly with the field exactly: the lag matches
+    asin(omega / omega_so) at 8 and at 32 steps per period, far inside the
+    laboratory-frame errors above (-3.3 % at 8, -0.83 % at 32 steps). Measured
+    +0.009 % (8) and +0.017 % (32): what is left is the Newton tolerance
+    (the magnetic couple is 1e-5 of the moment scale at Mn = 1e-4) and the film's
+    flexibility, not the time step."""
+    for steps in (8, 32):
+        p, omega_so = _rigid_case(0.5, steps)
+        sim = Swimmer(p)
+        assert sim.integrator == "corotating"
+        out = sim.run(cycles=3)
+        assert out.theta_max[-1] < 0.01
+        assert np.ptp(out.phase_lag[-p.steps_per_period:]) < 1e-6
+        expected = math.asin(p.omega / omega_so)
+        assert abs(out.phase_lag[-1] / expected - 1) < 5e-4, (steps, out.phase_lag[-1])
 
 
 def test_rigid_limit_mean_rotation_above_step_out():
