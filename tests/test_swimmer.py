@@ -409,6 +409,36 @@ def test_time_step_convergence_order_bidirectional():
     assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
 
 
+def _periodic_speed(p, integrator, twist_periods, cycles):
+    sim = Swimmer(p, integrator=integrator)
+    if twist_periods:
+        sim.advance(twist_periods * p.period, direction=0)
+    return sim.run(cycles=cycles, direction=1).swimming_speed / p.speed_scale
+
+
+@pytest.mark.parametrize("design", ["unidirectional", "bidirectional"])
+def test_default_scheme_matches_the_128_step_limit(design):
+    """One period of the default scheme (corotating, default steps per period)
+    against the Richardson limit of laboratory-frame backward Euler at 32 / 64 /
+    128 steps per period, all in the periodic state on the same mesh (10 x 2):
+    within 0.5 % (the goal of issue 10). Measured on 20 x 4
+    (benchmarks/convergence_swimmer.py): 0.003 % (unidirectional) and 0.002 %
+    (bidirectional), where 32 laboratory steps are 1.1 % and 0.6 % off."""
+    if design == "unidirectional":
+        make, twist, cycles = (lambda n: uni(10.0, 10.0, steps_per_period=n)), 0, 4
+    else:
+        make, twist, cycles = (lambda n: bi(1.0, 300.0, steps_per_period=n)), 2, 3
+    us = [_periodic_speed(make(n), "backward_euler", twist, cycles) for n in (32, 64, 128)]
+    order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
+    assert 1.5 < order < 2.5, (us, order)
+    limit = us[2] + (us[2] - us[1]) / (2**order - 1)
+    default = SwimmerParameters().steps_per_period
+    u = _periodic_speed(make(default), "corotating", twist, cycles)
+    assert abs(u - limit) < 0.005 * abs(limit), (u, limit, us)
+    # ... and far closer than the old default (32 laboratory-frame steps)
+    assert abs(u - limit) < 0.2 * abs(us[0] - limit), (u, limit, us)
+
+
 def _mesh_study(make, twist_periods):
     us = []
     for nx, ny in ((10, 2), (20, 4), (40, 8)):
