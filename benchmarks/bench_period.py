@@ -32,6 +32,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -159,6 +160,8 @@ def main(argv=None):
         print(json.dumps(fn(design, int(nx), int(ny), path)))
         return 0
 
+    # a terminated benchmark still removes its temporary worktree (finally below)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     meshes = [tuple(int(v) for v in m.split("x")) for m in args.meshes.split(",")]
     designs = args.designs.split(",")
     cases = [(d, nx, ny) for nx, ny in meshes for d in designs]

@@ -441,20 +441,9 @@ class Swimmer:
         self._used_cached_tangent = cached is not None
         for it in range(p.max_newton_iterations + 1):
             X = X0 + u
-            t0 = _time.perf_counter()
-            f_int, _ = self.shell.forces(X, Q, tangent=False)
-            t1 = _time.perf_counter()
-            self.timings["shell_assembly"] += t1 - t0
-            f_mag = magnetics.magnetic_forces(X, self._mag_tri, self._mag_m, B_vec)
-            r = np.array(f_int, float, copy=True)
-            vel = w0 + u / dt
-            if spin[0] != 0.0:
-                vel += np.cross(spin, u)
-            drag = D @ vel.ravel()
-            r[tdof] += drag - f_mag.ravel()
-            if not np.all(np.isfinite(r)):
+            r, rn, drag, f_mag = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
+            if r is None:
                 return None
-            rn = math.sqrt(float(np.sum((r[tdof] * L) ** 2) + np.sum(r[rdof] ** 2))) / S
             self.last_residuals.append(rn)
             if rn <= tol:
                 self.last_newton_iterations = it
@@ -488,6 +477,72 @@ class Swimmer:
             Q = rotation_update(Q, delta[rdof].reshape(n, 3))
         return None
 
+    def _residual(self, dt, B_vec, X0, u, Q, D, w0, spin):
+        """Residual of the step equation at ``(X0 + u, Q)``: ``(r, |r|, drag, f_mag)``,
+        ``|r|`` in units of the moment scale; ``(None,) * 4`` if not finite."""
+        X = X0 + u
+        t0 = _time.perf_counter()
+        f_int, _ = self.shell.forces(X, Q, tangent=False)
+        self.timings["shell_assembly"] += _time.perf_counter() - t0
+        f_mag = magnetics.magnetic_forces(X, self._mag_tri, self._mag_m, B_vec)
+        r = np.array(f_int, float, copy=True)
+        vel = w0 + u / dt
+        if spin[0] != 0.0:
+            vel += np.cross(spin, u)
+        drag = D @ vel.ravel()
+        tdof = self._tdof
+        r[tdof] += drag - f_mag.ravel()
+        if not np.all(np.isfinite(r)):
+            return None, None, None, None
+        rn = math.sqrt(float(np.sum((r[tdof] * self.params.length) ** 2)
+                             + np.sum(r[self._rdof] ** 2))) / self._moment_scale
+        return r, rn, drag, f_mag
+
+    def _pseudo_transient(self, dt, B_vec, X0, Q0, D, frame):
+        """Solve the same implicit step by pseudo-transient continuation.
+
+        Globalized Newton for a step from which plain Newton fails (a strong
+        field switched on at a right angle to the magnetization: the magnetic
+        load stiffness makes the tangent indefinite and the ends snap round far
+        faster than a step). Each iteration solves
+        ``(K + D / tau) delta = -r`` with an extra pseudo-drag ``D / tau`` on the
+        translations that only changes the iteration matrix, not the residual
+        ``r`` of the step equation (pseudo-transient continuation, Kelley &
+        Keyes 1998). A step is taken only if it lowers the residual; tau then
+        doubles, and a refused step cuts it fourfold. Once ``tau > 100 dt`` plain Newton finishes from the
+        iterate. The answer is the solution of the unchanged step equation.
+        At most ``6 max_newton_iterations`` iterations. Returns what
+        :meth:`_newton` returns, or None (the caller then cuts the step).
+        """
+        n = self.n_nodes
+        tol = self.params.newton_tol
+        w0, spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        u, Q = np.zeros((n, 3)), Q0.copy()
+        r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
+        if r is None:
+            return None
+        tau = 1e-5 * dt
+        sc = self._dof_scale
+        tdof, rdof = self._tdof, self._rdof
+        for _ in range(6 * self.params.max_newton_iterations):
+            if tau > 100.0 * dt or rn <= tol:
+                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame)
+            lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec, extra=1.0 / tau)
+            if lu is None:
+                return None
+            delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
+            if not np.all(np.isfinite(delta)):
+                return None
+            u1 = u + delta[tdof].reshape(n, 3)
+            Q1 = rotation_update(Q, delta[rdof].reshape(n, 3))
+            r1, rn1, _, _ = self._residual(dt, B_vec, X0, u1, Q1, D, w0, spin)
+            if r1 is None or rn1 > rn:
+                tau *= 0.25
+                continue
+            tau *= 2.0
+            u, Q, r, rn = u1, Q1, r1, rn1
+        return None
+
     def _cached_tangent(self, dt, B_vec, spin):
         """The LU of an earlier step's tangent and the rotation that carries it here.
 
@@ -513,7 +568,7 @@ class Swimmer:
                          B_c[1] * B_vec[1] + B_c[2] * B_vec[2])
         return lu, _rotation_x(ang)
 
-    def _factor_tangent(self, X, Q, D, dt, spin, B_vec):
+    def _factor_tangent(self, X, Q, D, dt, spin, B_vec, extra=0.0):
         """LU factors of the coupled tangent at (X, Q), units equilibrated.
 
         The tangent is ``K_shell + P_t^T (D (I / dt + [spin x]) - K_mag) P_t``
@@ -523,7 +578,7 @@ class Swimmer:
         t0 = _time.perf_counter()
         _, K = self.shell.forces(X, Q, tangent=True)
         t1 = _time.perf_counter()
-        A = D / dt
+        A = D * (1.0 / dt + extra)
         if spin[0] != 0.0:
             n3 = D.shape[0]
             A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
@@ -544,7 +599,8 @@ class Swimmer:
         self.timings["tangent_assembly"] += t2 - t1
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
-        self._tangent_cache = (lu, dt, np.array(B_vec, float), np.array(spin, float))
+        if extra == 0.0:
+            self._tangent_cache = (lu, dt, np.array(B_vec, float), np.array(spin, float))
         return lu
 
     def _drag_matrix(self, X):
@@ -611,6 +667,8 @@ class Swimmer:
             out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
+        if out is None and st.field > 0:
+            out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
         if out is None:
             return False
         u, Q, drag, f_mag = out

@@ -439,6 +439,36 @@ def test_default_scheme_matches_the_128_step_limit(design):
     assert abs(u - limit) < 0.2 * abs(us[0] - limit), (u, limit, us)
 
 
+def test_cold_start_history_does_not_change_the_periodic_state():
+    """The bidirectional default switches Mn = 300 on at a right angle to the
+    magnetization. Two step histories of that start: (a) the default steps (the
+    first one solved by pseudo-transient continuation), (b) ten short steps of
+    T/1000 and then 15 steps of another length, with 32 steps per period also in
+    the rotating phase. Both reach the same static twist and the same periodic
+    state: equal U* and twist profiles. Measured: static twist 6e-7 rad apart,
+    U* 5.5e-5 relative (the slowest transient of the bidirectional film has not
+    quite died out after three periods), final twist 5e-6 rad."""
+    res = []
+    for history in ("a", "b"):
+        p = bi(1.0, 300.0, steps_per_period=8 if history == "a" else 32)
+        sim = Swimmer(p)
+        if history == "a":
+            sim.advance(2 * p.period, direction=0)
+        else:
+            for _ in range(10):
+                sim.advance(1e-3 * p.period, direction=0)
+            sim.advance(1.99 * p.period, direction=0)
+        assert sim.time == pytest.approx(2 * p.period, rel=1e-12)
+        static = sim.twist_profile()[1]
+        out = sim.run(cycles=3, direction=1)
+        res.append((static, out.swimming_speed / p.speed_scale, sim.twist_profile()[1]))
+    (sa, ua, ta), (sb, ub, tb) = res
+    np.testing.assert_allclose(sb, sa, atol=1e-5)     # the static twist, rad
+    assert abs(ua) > 0.05
+    assert ub == pytest.approx(ua, rel=1e-4)
+    np.testing.assert_allclose(tb, ta, atol=1e-4)
+
+
 def _mesh_study(make, twist_periods):
     us = []
     for nx, ny in ((10, 2), (20, 4), (40, 8)):
