@@ -169,6 +169,10 @@ class SimulationResult:
                 w.writerow([repr(float(v)) for v in row])
 
 
+#: Failed tries within one step after which the next try is globalized.
+_GLOBALIZE_AFTER = 4
+
+
 def _rotation_x(angle):
     """Rotation matrix (3, 3) by ``angle`` (rad) about +x."""
     c, s = math.cos(angle), math.sin(angle)
@@ -509,7 +513,8 @@ class Swimmer:
         translations that only changes the iteration matrix, not the residual
         ``r`` of the step equation (pseudo-transient continuation, Kelley &
         Keyes 1998). A step is taken only if it lowers the residual; tau then
-        doubles, and a refused step cuts it fourfold. Once ``tau > 100 dt`` plain Newton finishes from the
+        doubles, and a refused step cuts it fourfold; it gives up when tau falls
+        below 1e-3 of its start (no descent). Once ``tau > 100 dt`` plain Newton finishes from the
         iterate. The answer is the solution of the unchanged step equation.
         At most ``6 max_newton_iterations`` iterations. Returns what
         :meth:`_newton` returns, or None (the caller then cuts the step).
@@ -521,7 +526,7 @@ class Swimmer:
         r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
         if r is None:
             return None
-        tau = 1e-5 * dt
+        tau = tau0 = 1e-5 * dt
         sc = self._dof_scale
         tdof, rdof = self._tdof, self._rdof
         for _ in range(6 * self.params.max_newton_iterations):
@@ -538,6 +543,8 @@ class Swimmer:
             r1, rn1, _, _ = self._residual(dt, B_vec, X0, u1, Q1, D, w0, spin)
             if r1 is None or rn1 > rn:
                 tau *= 0.25
+                if tau < 1e-3 * tau0:  # no descent even for tiny pseudo-steps
+                    return None
                 continue
             tau *= 2.0
             u, Q, r, rn = u1, Q1, r1, rn1
@@ -613,7 +620,7 @@ class Swimmer:
         self.timings["fluid_factorization"] += _time.perf_counter() - t1
         return D
 
-    def _try_step(self, dt):
+    def _try_step(self, dt, globalize=False):
         """One implicit step from the current state; True on success.
 
         ``integrator='corotating'``: backward Euler written in the frame that
@@ -667,7 +674,7 @@ class Swimmer:
             out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
-        if out is None and st.field > 0:
+        if out is None and globalize and st.field > 0:
             out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
         if out is None:
             return False
@@ -700,11 +707,16 @@ class Swimmer:
     def _substeps(self, dt):
         h_min = dt / 2.0**self.params.max_step_cuts
         remaining, h = dt, dt
+        failures = 0
         while remaining > 0:
             h = min(h, remaining)
             if remaining - h <= 1e-9 * dt:
                 h = remaining  # land exactly
-            if self._try_step(h):
+            # after four failures in a row, the fifth try (at dt / 16) also
+            # globalizes Newton (pseudo-transient continuation), once per step
+            failures_before = failures
+            if self._try_step(h, globalize=failures == _GLOBALIZE_AFTER):
+                failures = 0 if failures_before < _GLOBALIZE_AFTER else _GLOBALIZE_AFTER + 1
                 remaining -= h
                 h *= 2.0
             elif h <= h_min * (1 + 1e-9):
@@ -714,6 +726,7 @@ class Swimmer:
                     f"{self.params.max_step_cuts}); the swimmer is left at its last "
                     "converged state", self.time, h)
             else:
+                failures += 1
                 h /= 2.0
 
     def advance(self, duration, field=None, direction=None, callback=None):

@@ -359,20 +359,46 @@ def test_bidirectional_reversal_reverses_velocity():
 
 # --------------------------------------------------- time-step order
 def test_time_step_convergence_order():
-    """U converges with dt at least at first order (backward Euler).
+    """U converges with dt at least at first order (backward Euler in the
+    laboratory frame, ``integrator='backward_euler'``; the default corotating
+    scheme has no measurable dt error in the periodic state, see
+    test_default_scheme_matches_the_128_step_limit and
+    test_corotating_periodic_speed_does_not_depend_on_the_step).
 
     The order is taken from three step sizes without a reference solution:
     p = log2(|U16 - U32| / |U32 - U64|). Measured 1.96 (nx = 10, ny = 2,
     Fn = 10, Mn = 10): the O(dt) error of backward Euler is mostly a phase
     shift of the periodic motion, which the period average does not see.
     """
-    us = [speed_star(uni(10.0, 10.0, steps_per_period=n), cycles=3)[0] for n in (16, 32, 64)]
+    us = [Swimmer(uni(10.0, 10.0, steps_per_period=n), integrator="backward_euler")
+          .run(cycles=3).swimming_speed / uni(10.0, 10.0).speed_scale for n in (16, 32, 64)]
     order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
     assert 0.8 < order < 2.6, (us, order)
     # the default (32 steps) against the extrapolated limit: measured 1.1 %
     # (also 1.1 % on the 20 x 4 mesh, benchmarks/convergence_swimmer.py)
     limit = us[2] + (us[2] - us[1]) / (2**order - 1)
     assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
+
+
+@pytest.mark.parametrize("design", ["unidirectional", "bidirectional"])
+def test_corotating_periodic_speed_does_not_depend_on_the_step(design):
+    """The default scheme integrates the periodic state (the film turning
+    rigidly with the field, translating along x) exactly: U* at 4, 8 and 16
+    steps per period agrees to 1e-5 (unidirectional, five periods; measured
+    4e-7) and 1e-4 (bidirectional, three periods, whose slowest start-up
+    transient has not quite died out). Laboratory-frame backward Euler on this
+    mesh: -0.2136 / -0.1879 / -0.2147 / -0.2237 at 4 / 8 / 16 / 64 steps."""
+    us = []
+    for n in (4, 8, 16):
+        if design == "unidirectional":
+            us.append(speed_star(uni(10.0, 10.0, steps_per_period=n), cycles=5)[0])
+        else:
+            p = bi(1.0, 300.0, steps_per_period=n)
+            sim = Swimmer(p)
+            sim.advance(2 * p.period, direction=0)
+            us.append(sim.run(cycles=3, direction=1).swimming_speed / p.speed_scale)
+    assert abs(us[0]) > 0.05
+    np.testing.assert_allclose(us, us[1], rtol=1e-5 if design == "unidirectional" else 1e-4)
 
 
 def test_bidirectional_imperfection_sets_handedness_when_phi0_is_symmetric():
@@ -393,14 +419,15 @@ def test_bidirectional_imperfection_sets_handedness_when_phi0_is_symmetric():
 
 
 def test_time_step_convergence_order_bidirectional():
-    """Same as above for the twisted bidirectional film (Fn = 1, Mn = 300).
+    """Same as above for the twisted bidirectional film (Fn = 1, Mn = 300),
+    laboratory-frame backward Euler.
 
     Measured on 20 x 4: order 2.01, 32 steps 0.6 % from the limit.
     """
     us = []
     for n in (16, 32, 64):
         p = bi(1.0, 300.0, steps_per_period=n)
-        sim = Swimmer(p)
+        sim = Swimmer(p, integrator="backward_euler")
         sim.advance(2 * p.period, direction=0)
         us.append(sim.run(cycles=2, direction=1).swimming_speed / p.speed_scale)
     order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
