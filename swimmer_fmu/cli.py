@@ -557,32 +557,6 @@ class Progress:
 
 # -------------------------------------------------------------------- simulate
 
-class _Recorder:
-    """Callback of Swimmer.advance/run: records one sample per step, drives the bar."""
-
-    def __init__(self, sim, progress):
-        self.rows = []
-        self.progress = progress
-        self.stage = "twist"
-        self.steps = 0
-        self.rotation_index = None   # row at which the field starts rotating
-        self.sample(sim)
-
-    def sample(self, sim):
-        self.rows.append((sim.time, sim.centroid, sim.velocity, sim.field_vector,
-                          sim.theta_max(), sim.phase_lag()))
-
-    def __call__(self, sim):
-        self.steps += 1
-        self.sample(sim)
-        self.progress.update(self.steps, sim.time, self.stage)
-
-    def arrays(self):
-        import numpy as np
-        t, c, v, b, th, lag = (np.array(x, float) for x in zip(*self.rows))
-        return t, c.reshape(-1, 3), v.reshape(-1, 3), b.reshape(-1, 3), th, lag
-
-
 def _plural(n, word):
     return f"{n:g} {word}" + ("" if n == 1 else "s")
 
@@ -628,8 +602,13 @@ def _cmd_simulate(args, parser):
     twist_steps = int(math.ceil(twist * spp * (1 - 1e-12))) if twist > 0 else 0
     total = twist_steps + args.cycles * spp
     progress = Progress(total, enabled=not args.quiet)
-    rec = _Recorder(sim, progress)
-    error, status, result, crash = None, 0, None, None
+    rec = solver.Recorder(sim)
+    stage = ["twist"]
+
+    def on_step(s):
+        rec(s)
+        progress.update(rec.steps, s.time, stage[0])
+    error, status, crash = None, 0, None
     progress.log(f"simulate: {p.design}, Fn = {p.fluid_number:.4g}, Mn = "
                  f"{p.magnetic_number:.4g}, mesh {p.nx} x {p.ny}, {total} steps")
     t_wall = time.perf_counter()
@@ -639,11 +618,12 @@ def _cmd_simulate(args, parser):
             if twist > 0:
                 progress.log(f"twisting: {_plural(twist, 'period')} of static field at phi0 = "
                              f"{p.phi0:.4g} rad ({twist_steps} steps)")
-                sim.advance(twist * period, direction=0, callback=rec)
-            rec.stage, rec.rotation_index = "rotate", len(rec.rows) - 1
+                sim.advance(twist * period, direction=0, callback=on_step)
+            stage[0] = "rotate"
+            rec.mark_rotation()
             progress.log(f"rotating: {_plural(args.cycles, 'period')}, direction "
                          f"{args.direction:+d} ({args.cycles * spp} steps)")
-            result = sim.run(args.cycles, direction=args.direction, callback=rec)
+            sim.run(args.cycles, direction=args.direction, callback=on_step)
         except solver.SwimmerConvergenceError as exc:
             error, status = exc, 1
         except KeyboardInterrupt:
@@ -654,15 +634,8 @@ def _cmd_simulate(args, parser):
     progress.close()
     wall = time.perf_counter() - t_wall
 
-    t, c, v, b, th, lag = rec.arrays()
-    if result is not None:
-        speeds = np.asarray(result.period_speeds, float)
-    elif rec.rotation_index is not None:
-        x_per = c[rec.rotation_index::spp, 0]
-        speeds = np.diff(x_per) / period
-    else:
-        speeds = np.zeros(0)
-    series = solver.SimulationResult(t, c, v, b, th, lag, period, speeds)
+    series = rec.result()       # everything recorded, partial if the run stopped early
+    t, c, th, speeds = series.t, series.centroid, series.theta_max, series.period_speeds
     series.to_csv(args.out)
 
     plot_note = None

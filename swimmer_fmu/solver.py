@@ -32,9 +32,12 @@ parameter sets with equal dimensionless groups take identical Newton paths.
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
+import json
 import math
 import time as _time
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass, field as dc_field, fields
 
 import numpy as np
 import scipy.linalg as sla
@@ -45,7 +48,8 @@ from .params import SwimmerParameters
 from .shell import ShellModel, rotation_update
 from .stokes import single_layer_matrix, traction_force_matrix
 
-__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError"]
+__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
+           "Recorder"]
 
 
 class SwimmerConvergenceError(RuntimeError):
@@ -63,6 +67,9 @@ class SwimmerConvergenceError(RuntimeError):
         super().__init__(message)
         self.time = time
         self.dt = dt
+
+
+_STATE_MAGIC = b"chiral-swimmer state 1\n"
 
 
 @dataclass
@@ -84,6 +91,12 @@ class SwimmerState:
         Centroid velocity over the last step, m/s.
     steps : int
         Number of converged time steps so far.
+    track : (k, 4) float
+        ``[t, cx, cy, cz]`` of the centroid after each converged sub-step over
+        (at least) the last field period, for :meth:`Swimmer.mean_velocity`.
+    fingerprint : str
+        Digest of the parameters and mesh the state belongs to ("" = unknown);
+        :meth:`Swimmer.set_state` refuses a state of another swimmer.
     """
 
     time: float
@@ -94,12 +107,77 @@ class SwimmerState:
     rotations: np.ndarray
     velocity: np.ndarray
     steps: int = 0
+    track: np.ndarray = dc_field(default_factory=lambda: np.zeros((0, 4)))
+    fingerprint: str = ""
 
     def copy(self):
-        return SwimmerState(float(self.time), float(self.phase), float(self.field),
-                            int(self.direction), np.array(self.positions, float, copy=True),
-                            np.array(self.rotations, float, copy=True),
-                            np.array(self.velocity, float, copy=True), int(self.steps))
+        """A deep copy (arrays copied, scalars as plain Python numbers)."""
+        values = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = np.array(v, copy=True)
+            elif isinstance(v, (bool, np.bool_)):
+                v = bool(v)
+            elif isinstance(v, (int, np.integer)):
+                v = int(v)
+            elif isinstance(v, (float, np.floating)):
+                v = float(v)
+            values[f.name] = v
+        return SwimmerState(**values)
+
+    def to_bytes(self):
+        """Serialize exactly (binary64 arrays, no pickle): the inverse of :meth:`from_bytes`."""
+        scalars, arrays = {}, {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                arrays[f.name] = np.ascontiguousarray(v)
+            elif isinstance(v, (float, np.floating)):
+                scalars[f.name] = ["f", float(v).hex()]   # exact, inf/nan included
+            elif isinstance(v, (bool, np.bool_)):
+                scalars[f.name] = ["b", bool(v)]
+            elif isinstance(v, (int, np.integer)):
+                scalars[f.name] = ["i", int(v)]
+            elif v is None or isinstance(v, str):
+                scalars[f.name] = ["s", v]
+            else:
+                raise TypeError(f"cannot serialize state field {f.name} of type "
+                                f"{type(v).__name__}")
+        head = json.dumps(scalars).encode()
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return _STATE_MAGIC + len(head).to_bytes(8, "little") + head + buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data):
+        """A state from :meth:`to_bytes`; ``ValueError`` for anything else."""
+        data = bytes(data)
+        if not data.startswith(_STATE_MAGIC) or len(data) < len(_STATE_MAGIC) + 8:
+            raise ValueError("not a serialized chiral-swimmer state (wrong header)")
+        k = len(_STATE_MAGIC)
+        n = int.from_bytes(data[k:k + 8], "little")
+        try:
+            scalars = json.loads(data[k + 8:k + 8 + n].decode())
+            with np.load(io.BytesIO(data[k + 8 + n:]), allow_pickle=False) as z:
+                arrays = {name: z[name] for name in z.files}
+        except Exception as exc:
+            raise ValueError(f"corrupt serialized swimmer state: {exc}") from None
+        values = {}
+        for f in fields(cls):
+            if f.name in arrays:
+                values[f.name] = arrays[f.name]
+            elif f.name in scalars:
+                kind, v = scalars[f.name]
+                values[f.name] = float.fromhex(v) if kind == "f" else v
+        unknown = set(scalars) | set(arrays)
+        unknown -= {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"serialized swimmer state has unknown fields {sorted(unknown)}")
+        try:
+            return cls(**values)
+        except TypeError as exc:
+            raise ValueError(f"serialized swimmer state is incomplete: {exc}") from None
 
 
 @dataclass
@@ -145,6 +223,75 @@ class SimulationResult:
                 w.writerow([repr(float(v)) for v in row])
 
 
+class Recorder:
+    """Records a run: one sample per call, for ``Swimmer.advance`` / ``run`` callbacks.
+
+    ``rec = Recorder(sim)`` samples the current state; pass ``rec`` (or a
+    function calling it) as ``callback`` and every time step adds a sample of
+    time, centroid, velocity, field vector, maximum twist and phase lag.
+    :meth:`mark_rotation` marks where the field starts rotating: the period
+    speeds are counted in whole field periods from there. :meth:`result` gives
+    the :class:`SimulationResult` of what was recorded so far, so a run that
+    stopped early (solver failure, interruption) still yields its partial
+    result. The command line and ``Swimmer.run`` share it.
+
+    Parameters
+    ----------
+    sim : Swimmer
+        The swimmer to sample (anything with ``time``, ``centroid``,
+        ``velocity``, ``field_vector``, ``theta_max()``, ``phase_lag()``,
+        ``dt`` and ``params.steps_per_period``).
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.rows = []
+        self.rotation_index = None
+        self.sample()
+
+    @property
+    def period(self):
+        """Field period used for the period speeds, s (nominal step x steps per period)."""
+        return self.sim.dt * self.sim.params.steps_per_period
+
+    def sample(self):
+        s = self.sim
+        self.rows.append((float(s.time), np.array(s.centroid, float),
+                          np.array(s.velocity, float), np.array(s.field_vector, float),
+                          float(s.theta_max()), float(s.phase_lag())))
+
+    def __call__(self, sim=None):
+        self.sample()
+
+    def mark_rotation(self):
+        """The field rotates from the last sample on: period speeds start here."""
+        self.rotation_index = len(self.rows) - 1
+
+    @property
+    def steps(self):
+        """Samples recorded after the first (= time steps taken)."""
+        return len(self.rows) - 1
+
+    def period_speeds(self):
+        """Mean x-velocity of the centroid over each whole period since the mark, m/s."""
+        if self.rotation_index is None:
+            return np.zeros(0)
+        t = np.array([r[0] for r in self.rows[self.rotation_index:]])
+        x = np.array([r[1][0] for r in self.rows[self.rotation_index:]])
+        T = self.period
+        k = int(math.floor((t[-1] - t[0]) / T * (1 + 1e-9)))
+        if k < 1:
+            return np.zeros(0)
+        tk = np.minimum(t[0] + T * np.arange(k + 1), t[-1])
+        return np.diff(np.interp(tk, t, x)) / T
+
+    def result(self):
+        """:class:`SimulationResult` of the samples so far (partial if the run stopped)."""
+        t, c, v, b, th, lag = (np.array(x, float) for x in zip(*self.rows))
+        return SimulationResult(t, c.reshape(-1, 3), v.reshape(-1, 3), b.reshape(-1, 3), th,
+                                lag, self.period, self.period_speeds())
+
+
 def _check_field(value):
     try:
         v = float(value)
@@ -163,6 +310,38 @@ def _check_direction(value):
     if v not in (-1.0, 0.0, 1.0):
         raise ValueError(f"direction must be -1, 0 or +1, got {value!r}")
     return int(v)
+
+
+def _check_state_values(state, n):
+    """ValueError naming the first insane entry of a SwimmerState for n nodes."""
+    for name in ("time", "phase", "field"):
+        v = getattr(state, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(v):
+            raise ValueError(f"state.{name} must be a finite number, got {v!r}")
+    if state.field < 0:
+        raise ValueError(f"state.field must be >= 0 (T), got {state.field!r}")
+    if isinstance(state.direction, bool) or state.direction not in (-1, 0, 1):
+        raise ValueError(f"state.direction must be -1, 0 or +1, got {state.direction!r}")
+    if isinstance(state.steps, bool) or not isinstance(state.steps, (int, np.integer)) \
+            or state.steps < 0:
+        raise ValueError(f"state.steps must be an integer >= 0, got {state.steps!r}")
+    for name, shape in (("positions", (n, 3)), ("rotations", (n, 3, 3)), ("velocity", (3,))):
+        a = np.asarray(getattr(state, name))
+        if a.shape != shape or not np.issubdtype(a.dtype, np.floating) or \
+                not np.all(np.isfinite(a)):
+            raise ValueError(f"state.{name} must be a finite float array of shape {shape}")
+    R = np.asarray(state.rotations)
+    err = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max()
+    if err > 1e-9 or np.any(np.linalg.det(R) <= 0):
+        raise ValueError(f"state.rotations must be proper rotation matrices (max |R^T R - I| "
+                         f"= {err:.3g})")
+    tr = np.asarray(state.track)
+    if tr.ndim != 2 or tr.shape[1] != 4 or tr.shape[0] < 1 or not np.all(np.isfinite(tr)) \
+            or np.any(np.diff(tr[:, 0]) < 0) or abs(tr[-1, 0] - state.time) > \
+            1e-9 * max(1.0, abs(state.time)):
+        raise ValueError("state.track must be a finite (k >= 1, 4) array of [t, centroid] rows, "
+                         "increasing in t and ending at state.time")
 
 
 class Swimmer:
@@ -243,6 +422,11 @@ class Swimmer:
             self._dt_nominal = 2 * np.pi * tau / p.steps_per_period
         self._state = SwimmerState(0.0, float(p.phi0), float(p.field), 0, nodes.copy(),
                                    np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros(3))
+        self._state.track = np.array([[0.0, *(self._weights @ nodes)]])
+        digest = hashlib.sha256(json.dumps(p.to_dict(), sort_keys=True).encode())
+        digest.update(np.ascontiguousarray(nodes).tobytes())
+        digest.update(np.ascontiguousarray(tri, dtype=np.int64).tobytes())
+        self.fingerprint = digest.hexdigest()[:32]
         self._drag_cache = None
         self.last_newton_iterations = 0
         self.last_factorizations = 0
@@ -292,19 +476,68 @@ class Swimmer:
         """Nominal time step, s (field period / steps_per_period)."""
         return self._dt_nominal
 
+    @property
+    def period(self):
+        """Field period, s (for a static field: ``steps_per_period`` nominal steps)."""
+        return self._dt_nominal * self.params.steps_per_period
+
     def get_state(self):
-        """A deep copy of the full solver state (:class:`SwimmerState`)."""
-        return self._state.copy()
+        """A deep copy of the full solver state (:class:`SwimmerState`), fingerprinted."""
+        state = self._state.copy()
+        state.fingerprint = self.fingerprint
+        return state
 
     def set_state(self, state):
-        """Restore a state from :meth:`get_state` exactly (the swimmer keeps a copy)."""
+        """Restore a state from :meth:`get_state` exactly (the swimmer keeps a copy).
+
+        The state is checked first and refused with ``ValueError`` naming what is
+        wrong, the swimmer unchanged: it must come from a swimmer with the same
+        parameters and mesh (fingerprint), and be sane (finite, rotations
+        orthonormal, direction in {-1, 0, 1}, field >= 0).
+        """
         if not isinstance(state, SwimmerState):
             raise TypeError(f"state must be a SwimmerState, got {type(state).__name__}")
-        if state.positions.shape != (self.n_nodes, 3) or \
-                state.rotations.shape != (self.n_nodes, 3, 3):
-            raise ValueError(f"state is for another mesh: positions {state.positions.shape}, "
-                             f"expected ({self.n_nodes}, 3)")
+        n = self.n_nodes
+        pos = np.asarray(state.positions)
+        rot = np.asarray(state.rotations)
+        if pos.shape != (n, 3) or rot.shape != (n, 3, 3):
+            raise ValueError(f"state is for another mesh: positions {pos.shape}, "
+                             f"expected ({n}, 3)")
+        if state.fingerprint and state.fingerprint != self.fingerprint:
+            raise ValueError("state belongs to a swimmer with other parameters or another "
+                             f"mesh (fingerprint {state.fingerprint}, this swimmer "
+                             f"{self.fingerprint})")
+        _check_state_values(state, n)
         self._state = state.copy()
+        self._state.fingerprint = ""
+
+    def mean_velocity(self, window=None):
+        """Mean centroid velocity over the last ``window`` seconds, m/s (3,).
+
+        ``window`` defaults to one field period (:attr:`period`) and is cut to
+        the time elapsed; at ``t = 0`` the result is zero. The centroid is
+        interpolated linearly between converged sub-steps.
+        """
+        T = self.period if window is None else float(window)
+        if not (math.isfinite(T) and T > 0):
+            raise ValueError(f"window must be a finite number > 0 (s), got {window!r}")
+        tr = self._state.track
+        t1 = tr[-1, 0]
+        t0 = max(t1 - T, tr[0, 0])
+        if t1 - t0 <= 0:
+            return np.zeros(3)
+        c0 = np.array([np.interp(t0, tr[:, 0], tr[:, k]) for k in (1, 2, 3)])
+        return (tr[-1, 1:] - c0) / (t1 - t0)
+
+    def _extend_track(self):
+        """Append the current centroid to the track, keep the last period (and one more)."""
+        tr = self._state.track
+        row = np.array([[self._state.time, *self.centroid]])
+        tr = np.vstack([tr, row]) if tr.size else row
+        old = np.nonzero(tr[:, 0] <= tr[-1, 0] - self.period * (1 + 1e-9))[0]
+        if old.size:
+            tr = tr[old[-1]:]
+        self._state.track = tr
 
     # --------------------------------------------------------------- geometry
     def twist_profile(self):
@@ -496,7 +729,10 @@ class Swimmer:
             h = min(h, remaining)
             if remaining - h <= 1e-9 * dt:
                 h = remaining  # land exactly
+            track = self._state.track
             if self._try_step(h):
+                self._state.track = track
+                self._extend_track()
                 remaining -= h
                 h *= 2.0
             elif h <= h_min * (1 + 1e-9):
@@ -553,6 +789,7 @@ class Swimmer:
             if callback is not None:
                 callback(self)
         self._state.time = t_end  # no round-off drift: land exactly
+        self._state.track[-1, 0] = t_end
 
     def run(self, cycles=8, field=None, direction=None, callback=None):
         """Run ``cycles`` field periods and record every step.
@@ -578,17 +815,9 @@ class Swimmer:
             self._state.field = _check_field(field)
         if direction is not None:
             self._state.direction = _check_direction(direction)
-        spp = self.params.steps_per_period
-        period = spp * self._dt_nominal
-        rows = [self._sample()]
-        for _ in range(int(cycles) * spp):
+        rec = Recorder(self)
+        rec.mark_rotation()
+        for _ in range(int(cycles) * self.params.steps_per_period):
             self.advance(self._dt_nominal, callback=callback)
-            rows.append(self._sample())
-        t, c, v, b, th, lag = (np.array(x) for x in zip(*rows))
-        x_per = c[::spp, 0]
-        speeds = np.diff(x_per) / period
-        return SimulationResult(t, c, v, b, th, lag, period, speeds)
-
-    def _sample(self):
-        return (self.time, self.centroid, self.velocity, self.field_vector,
-                self.theta_max(), self.phase_lag())
+            rec.sample()
+        return rec.result()
