@@ -1,0 +1,353 @@
+"""The ChiralSwimmer FMU: a pythonfmu ``Fmi2Slave`` that maps FMI variables to a
+:class:`~swimmer_fmu.solver.Swimmer` (FMI 2.0 co-simulation). No physics lives here.
+
+Variables (the table below and :data:`swimmer_fmu.params.VARIABLES` are the single
+source; ``build_fmu.py`` writes their units into ``modelDescription.xml``):
+
+* inputs ``field`` (Real, T, >= 0) and ``direction`` (Integer, -1, 0, +1), held
+  constant over a communication step (zero-order hold);
+* outputs :data:`OUTPUTS` (centroid position and velocity, period-averaged speed,
+  maximum twist, phase lag, equilibrium residual);
+* parameters: every field of :class:`~swimmer_fmu.params.SwimmerParameters` under
+  its own name except ``field``, whose role the input of that name takes (its start
+  value is the parameter's default).
+
+Error handling. pythonfmu 0.7.0 turns any Python exception that escapes a slave
+method into ``fmi2Fatal`` and frees the instance, and it can report no status other
+than OK from any call but ``fmi2DoStep`` (a ``False`` from :meth:`do_step` becomes
+``fmi2Discard``). So nothing here raises:
+
+* a bad input (NaN or negative field, direction outside {-1, 0, 1}), a bad step
+  size, a solver failure after its step cuts, or any unexpected error in a step is
+  logged (status ``error`` or ``discard``, with the reason) and the step returns
+  ``fmi2Discard`` with the instance back at the start of the step, so the host may
+  retry with a smaller step or restore a saved FMU state and go on;
+* bad parameters are reported when initialization ends (logged with status
+  ``error``, naming the value and what is allowed); every later ``fmi2DoStep`` then
+  returns ``fmi2Discard`` with the same reason;
+* a refused ``fmi2SetFMUstate`` (a state of another model or corrupt bytes) is
+  logged, the instance keeps its state, and the next ``fmi2DoStep`` returns
+  ``fmi2Discard`` until a valid state is set, so that the host cannot go on
+  unknowingly from the wrong state.
+
+FMU state: the whole solver state (:class:`~swimmer_fmu.solver.SwimmerState`,
+copied), the inputs and the outputs; serialized exactly (binary64, no pickle).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Integer, Real, String
+
+from . import __version__
+from .params import VARIABLE, VARIABLES, SwimmerParameters
+
+__all__ = ["ChiralSwimmer", "INPUTS", "OUTPUTS", "PARAMETERS", "DEFAULT_EXPERIMENT"]
+
+#: Inputs: (name, kind, unit, start, description).
+INPUTS = (
+    ("field", float, "T", VARIABLE["field"].default,
+     "magnitude B of the rotating magnetic field (>= 0), held constant over a "
+     "communication step (zero-order hold)"),
+    ("direction", int, "", 1,
+     "rotation direction of the field about +x: +1, -1, or 0 to hold the field still "
+     "(the bidirectional film twists in a still field); held constant over a "
+     "communication step"),
+)
+
+#: Outputs: (name, unit, description).
+OUTPUTS = (
+    ("position.x", "m", "x of the film's area centroid"),
+    ("position.y", "m", "y of the film's area centroid"),
+    ("position.z", "m", "z of the film's area centroid"),
+    ("velocity.x", "m/s", "x-velocity of the centroid over the last internal time step"),
+    ("velocity.y", "m/s", "y-velocity of the centroid over the last internal time step"),
+    ("velocity.z", "m/s", "z-velocity of the centroid over the last internal time step"),
+    ("period_speed", "m/s",
+     "mean x-velocity of the centroid over the last field period (over the time elapsed "
+     "if shorter; 0 at the start)"),
+    ("theta_max", "rad", "maximum twist of the film, max |psi(x) - psi(L)|"),
+    ("phase_lag", "rad",
+     "lag of the magnetization of the end at x = 0 behind the field, in (-pi, pi]"),
+    ("equilibrium_residual", "",
+     "net force and torque on the film (fluid + magnetic) after the last step, relative "
+     "to the bending-moment scale (~1e-11 when converged)"),
+)
+
+#: Parameters: the variable table without ``field`` (an input here).
+PARAMETERS = tuple(v for v in VARIABLES if v.name != "field")
+
+#: DefaultExperiment: the default bidirectional film in water, turning from t = 0,
+#: twenty field periods (it swims about 1.5 film lengths toward -x).
+DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=0.2, step_size=0.0025)
+
+_KINDS = {float: Real, int: Integer, str: String}
+
+
+@dataclass
+class _Snapshot:
+    """An FMU state: the solver state and the slave's own values (all copies)."""
+
+    swimmer: object            # SwimmerState, or None before initialization
+    field: float
+    direction: int
+    outputs: tuple
+    parameters: dict
+    error: str = ""            # set on a state that could not be deserialized
+
+
+_MAGIC = b"ChiralSwimmer FMU state 1\n"
+
+
+class ChiralSwimmer(Fmi2Slave):
+    """FMI 2.0 co-simulation slave around :class:`~swimmer_fmu.solver.Swimmer`."""
+
+    author = "chiral-swimmer developers"
+    description = ("Partially magnetic flexible film swimming in Stokes flow under a "
+                   "rotating magnetic field: nonlinear shell finite elements, Stokeslet "
+                   "boundary elements and magnetic body couples, implicitly coupled")
+    version = __version__
+    default_experiment = DefaultExperiment(**DEFAULT_EXPERIMENT)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._par = {v.name: v.default for v in PARAMETERS}
+        self._field = float(INPUTS[0][3])
+        self._direction = int(INPUTS[1][3])
+        self._out = [0.0] * len(OUTPUTS)
+        self._sim = None
+        self._params = None
+        self._init_refusal = ""   # why initialization refused the parameters
+        self._state_refusal = ""  # why the last fmi2SetFMUstate was refused
+        self._initialized = False
+        for name, kind, unit, start, text in INPUTS:
+            cls = _KINDS[kind]
+            var = cls(name, causality=Fmi2Causality.input,
+                      variability=(Fmi2Variability.continuous if kind is float
+                                   else Fmi2Variability.discrete),
+                      description=text,
+                      getter=(lambda n=name: self._field if n == "field" else self._direction),
+                      setter=(lambda v, n=name: self._set_input(n, v)))
+            self.register_variable(var, nested=False)
+        for k, (name, unit, text) in enumerate(OUTPUTS):
+            var = Real(name, causality=Fmi2Causality.output,
+                       variability=Fmi2Variability.continuous, initial=Fmi2Initial.calculated,
+                       description=text, getter=(lambda k=k: self._out[k]),
+                       setter=(lambda v, n=name: self._refuse_set(n)))
+            self.register_variable(var, nested=False)
+        for v in PARAMETERS:
+            var = _KINDS[v.kind](v.name, causality=Fmi2Causality.parameter,
+                                 variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                                 description=f"{v.description} ({v.range_text})",
+                                 getter=(lambda n=v.name: self._par[n]),
+                                 setter=(lambda x, n=v.name: self._set_parameter(n, x)))
+            self.register_variable(var, nested=False)
+
+    # ------------------------------------------------------------ setters (never raise)
+    def _set_input(self, name, value):
+        if name == "field":
+            self._field = value
+        else:
+            self._direction = value
+
+    def _set_parameter(self, name, value):
+        if self._initialized:
+            self.log(f"parameter {name} cannot change after initialization (it is fixed); "
+                     f"{value!r} ignored, it stays {self._par[name]!r}", Fmi2Status.error)
+            return
+        self._par[name] = value
+
+    def _refuse_set(self, name):
+        self.log(f"{name} is an output: it cannot be set (ignored)", Fmi2Status.warning)
+
+    # ------------------------------------------------------------------ lifecycle
+    def exit_initialization_mode(self):
+        try:
+            self._initialize()
+        except Exception as exc:  # never escape: refuse the steps instead
+            self._init_refusal = f"initialization failed: {type(exc).__name__}: {exc}"
+            self.log(self._init_refusal, Fmi2Status.error)
+        self._initialized = True
+
+    def _initialize(self):
+        from .solver import Swimmer
+
+        try:
+            field = _input_field(self._field)
+            params = SwimmerParameters(field=field, **self._par)
+        except (TypeError, ValueError) as exc:
+            self._init_refusal = f"parameters refused: {exc}"
+            self.log(self._init_refusal, Fmi2Status.error)
+            return
+        try:
+            self._sim = Swimmer(params)
+        except MemoryError as exc:
+            self._init_refusal = f"parameters refused: the mesh does not fit in memory ({exc})"
+            self.log(self._init_refusal, Fmi2Status.error)
+            return
+        self._params = params
+        self._update_outputs()
+        self.log(f"ChiralSwimmer {__version__}: {params.design}, Fn = "
+                 f"{params.fluid_number:.4g}, Mn = {params.magnetic_number:.4g} at the start "
+                 f"field, mesh {params.nx} x {params.ny} {params.mesh_grading}, "
+                 f"{params.steps_per_period} steps per period", Fmi2Status.ok, "logAll")
+
+    def do_step(self, current_time, step_size):
+        try:
+            return self._do_step(current_time, step_size)
+        except Exception as exc:  # a bug must not kill the host: discard the step
+            self.log(f"doStep at t = {current_time!r} s failed unexpectedly: "
+                     f"{type(exc).__name__}: {exc}; the instance is back at t = "
+                     f"{self._sim.time if self._sim else 0.0!r} s", Fmi2Status.error)
+            if self._sim is not None and self._step_start is not None:
+                self._sim.set_state(self._step_start)
+                self._update_outputs()
+            return False
+
+    _step_start = None
+
+    def _do_step(self, current_time, step_size):
+        from .solver import SwimmerConvergenceError
+
+        self._step_start = None
+        refusal = self._init_refusal or self._state_refusal
+        if refusal:
+            self.log(f"doStep refused: {refusal}", Fmi2Status.error)
+            return False
+        if self._sim is None:
+            self.log("doStep refused: the instance is not initialized", Fmi2Status.error)
+            return False
+        sim = self._sim
+        h = float(step_size)
+        if not (math.isfinite(h) and h >= 0):
+            self.log(f"doStep refused: communication step size must be a finite number "
+                     f">= 0 (s), got {step_size!r}", Fmi2Status.error)
+            return False
+        t = float(current_time)
+        if not math.isfinite(t) or abs(t - sim.time) > 1e-9 * max(h, abs(t), 1e-300):
+            self.log(f"doStep refused: current communication point {current_time!r} s is "
+                     f"not the instance's time {sim.time!r} s (restore a saved FMU state "
+                     "to go back)", Fmi2Status.error)
+            return False
+        try:
+            field = _input_field(self._field)
+        except ValueError as exc:
+            self.log(f"doStep refused at t = {t!r} s: {exc}; state unchanged",
+                     Fmi2Status.error)
+            return False
+        d = self._direction
+        if isinstance(d, bool) or d not in (-1, 0, 1):
+            self.log(f"doStep refused at t = {t!r} s: input direction must be -1, 0 or +1, "
+                     f"got {d!r}; state unchanged", Fmi2Status.error)
+            return False
+        self._step_start = sim.get_state()
+        try:
+            # land on the host's grid: end exactly at current_time + step_size
+            sim.advance(max(t + h - sim.time, 0.0), field=field, direction=int(d))
+        except SwimmerConvergenceError as exc:
+            sim.set_state(self._step_start)
+            self._update_outputs()
+            self.log(f"doStep discarded from t = {t!r} s over {h!r} s: {exc}. The instance "
+                     f"is back at t = {t!r} s: retry with a smaller communication step or "
+                     "restore a saved FMU state", Fmi2Status.discard)
+            return False
+        self._update_outputs()
+        return True
+
+    def terminate(self):
+        pass
+
+    # ------------------------------------------------------------------ outputs
+    def _update_outputs(self):
+        s = self._sim
+        c, v = s.centroid, s.velocity
+        res = s.equilibrium_residual
+        self._out = [float(c[0]), float(c[1]), float(c[2]), float(v[0]), float(v[1]),
+                     float(v[2]), float(s.mean_velocity()[0]), float(s.theta_max()),
+                     float(s.phase_lag()), float(max(res[0], res[1]))]
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self):
+        return _Snapshot(None if self._sim is None else self._sim.get_state(),
+                         self._field, self._direction, tuple(self._out), dict(self._par))
+
+    def _set_fmu_state(self, state):
+        try:
+            self._restore(state)
+        except Exception as exc:
+            self._state_refusal = (f"the last fmi2SetFMUstate was refused "
+                                   f"({type(exc).__name__}: {exc}); set a valid FMU state "
+                                   "to go on")
+            self.log(self._state_refusal, Fmi2Status.error)
+
+    def _restore(self, state):
+        if not isinstance(state, _Snapshot):
+            raise TypeError(f"not a ChiralSwimmer FMU state: {type(state).__name__}")
+        if state.error:
+            raise ValueError(state.error)
+        if state.parameters != self._par:
+            diff = sorted(k for k in self._par if state.parameters.get(k) != self._par[k])
+            raise ValueError(f"the state belongs to an instance with other parameters "
+                             f"({', '.join(diff)})")
+        if (state.swimmer is None) != (self._sim is None):
+            raise ValueError("the state was saved " + ("before" if state.swimmer is None
+                                                       else "after") +
+                             " initialization, this instance is not in that phase")
+        if self._sim is not None:
+            self._sim.set_state(state.swimmer)      # validates, copies
+        self._field, self._direction = state.field, state.direction
+        self._out = list(state.outputs)
+        self._state_refusal = ""
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        try:
+            head = {"parameters": state.parameters, "field": float(state.field).hex(),
+                    "direction": int(state.direction),
+                    "outputs": [float(x).hex() for x in state.outputs],
+                    "error": state.error}
+            head = json.dumps(head).encode()
+            body = b"" if state.swimmer is None else state.swimmer.to_bytes()
+            return _MAGIC + len(head).to_bytes(8, "little") + head + body
+        except Exception:  # never escape; an empty blob is refused on deserialization
+            return b""
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        try:
+            return _snapshot_from_bytes(data)
+        except Exception as exc:  # reported when the host sets this state
+            return _Snapshot(None, 0.0, 0, (), {}, error=f"cannot deserialize FMU state: "
+                                                        f"{exc}")
+
+
+def _snapshot_from_bytes(data):
+    from .solver import SwimmerState
+
+    data = bytes(data)
+    if not data.startswith(_MAGIC):
+        raise ValueError("not a serialized ChiralSwimmer FMU state (wrong header)")
+    k = len(_MAGIC)
+    n = int.from_bytes(data[k:k + 8], "little")
+    head = json.loads(data[k + 8:k + 8 + n].decode())
+    body = data[k + 8 + n:]
+    swimmer = SwimmerState.from_bytes(body) if body else None
+    return _Snapshot(swimmer, float.fromhex(head["field"]), int(head["direction"]),
+                     tuple(float.fromhex(x) for x in head["outputs"]),
+                     dict(head["parameters"]), str(head.get("error", "")))
+
+
+def _input_field(value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"input field must be a finite number >= 0 (T), got {value!r}")
+    return v

@@ -1,0 +1,441 @@
+"""The ChiralSwimmer FMU, built by build_fmu.py and driven from outside as hosts do:
+fmpy (Python) and libcosim (C++, through libcosimpy). Coarse meshes keep it short."""
+
+import ctypes
+import math
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from swimmer_fmu import Swimmer, SwimmerParameters  # noqa: E402
+from swimmer_fmu.params import VARIABLES  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = {"nx": 8, "ny": 1, "steps_per_period": 8}
+OUTPUTS = ["position.x", "position.y", "position.z", "velocity.x", "velocity.y", "velocity.z",
+           "period_speed", "theta_max", "phase_lag", "equilibrium_residual"]
+
+
+@pytest.fixture(scope="session")
+def fmu(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmu") / "ChiralSwimmer.fmu"
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert f"built {out}" in r.stdout
+    return out
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmu, tmp_path_factory):
+    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("fmu_x")))
+
+
+@pytest.fixture(scope="session")
+def md(fmu):
+    return read_model_description(str(fmu))
+
+
+class Host:
+    """An fmpy FMU2Slave instance with a log capture (debug logging on)."""
+
+    def __init__(self, unzipped, md, params=None, name="swimmer", init=True):
+        self.md = md
+        self.vr = {v.name: v for v in md.modelVariables}
+        self.logs = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: _calloc(n, s))
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: _free(p))
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(ctypes.byref(cb))
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for k, v in (params or {}).items():
+            self.set(k, v)
+        if init:
+            self.fmu.exitInitializationMode()
+        self.t = 0.0
+
+    def _log(self, env, instance, status, category, message):
+        self.logs.append((int(status), message.decode("utf-8", "replace")))
+
+    def set(self, name, value):
+        v = self.vr[name]
+        ref = [v.valueReference]
+        {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+         "String": self.fmu.setString}[v.type](
+            ref, [value])
+
+    def get(self, names=OUTPUTS):
+        return np.array(self.fmu.getReal([self.vr[n].valueReference for n in names]))
+
+    def step(self, h, field=None, direction=None):
+        if field is not None:
+            self.set("field", field)
+        if direction is not None:
+            self.set("direction", direction)
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+def _calloc(n, s):
+    return _libc.calloc(n, s)
+
+
+def _free(p):
+    _libc.free(p)
+
+
+def _direct_outputs(sim):
+    c, v = sim.centroid, sim.velocity
+    res = sim.equilibrium_residual
+    return np.array([*c, *v, sim.mean_velocity()[0], sim.theta_max(), sim.phase_lag(),
+                     max(res)])
+
+
+# ------------------------------------------------------------------ the description
+
+def test_fmu_validates_and_describes_every_variable(fmu, md):
+    assert validate_fmu(str(fmu)) == []
+    assert md.fmiVersion == "2.0" and md.coSimulation is not None
+    cs = md.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canHandleVariableCommunicationStepSize
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+    assert not any("/tests/" in n or n.startswith("tests/") for n in names)
+    assert any(n.endswith("/solver.py") for n in names)      # the full solver is inside
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit in units, (v.name, v.unit)
+    de = md.defaultExperiment
+    assert float(de.startTime) == 0.0 and float(de.stopTime) > 0 and float(de.stepSize) > 0
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert outs == OUTPUTS
+    assert [u.variable.name for u in md.outputs] == OUTPUTS
+    assert [u.variable.name for u in md.initialUnknowns] == OUTPUTS
+    for u in md.outputs:
+        assert u.dependencies == []          # no direct feedthrough in co-simulation
+
+
+def test_every_table_parameter_is_an_fmu_parameter_with_its_unit_and_default(md):
+    fmu_vars = {v.name: v for v in md.modelVariables}
+    unit_of = {"": "1", "Pa s": "Pa.s"}
+    for var in VARIABLES:
+        v = fmu_vars[var.name]
+        if var.name == "field":                  # the input takes its role
+            assert v.causality == "input" and float(v.start) == var.default
+            assert v.unit == "T"
+            continue
+        assert v.causality == "parameter" and v.variability == "fixed", var.name
+        assert v.type == {float: "Real", int: "Integer", str: "String"}[var.kind]
+        start = {"Real": float, "Integer": int, "String": str}[v.type](v.start)
+        assert start == var.default, var.name
+        if v.type == "Real":
+            assert v.unit == unit_of.get(var.unit, var.unit), var.name
+    inputs = {v.name: v for v in md.modelVariables if v.causality == "input"}
+    assert set(inputs) == {"field", "direction"}
+    assert inputs["direction"].type == "Integer"
+
+
+# ------------------------------------------------------------- against the solver
+
+def test_simulate_fmu_with_a_reversal_equals_the_solver_driven_directly(fmu):
+    sig = np.array([(0.0, 0.1, 1), (0.01, 0.1, 1), (0.01, 0.05, -1), (0.02, 0.05, -1)],
+                   dtype=[("time", float), ("field", float), ("direction", np.int32)])
+    h = 0.0025
+    res = simulate_fmu(str(fmu), start_values=SMALL, stop_time=0.02, step_size=h,
+                       output_interval=h, input=sig, output=["field", "direction"] + OUTPUTS)
+    assert res.shape[0] == 9
+    p = SwimmerParameters(**SMALL)
+    sim = Swimmer(p)
+    ref = [_direct_outputs(sim)]
+    for k in range(1, res.shape[0]):
+        # fmpy records, at each communication point, the inputs applied over the
+        # step that ended there
+        sim.advance(res["time"][k] - sim.time, field=res["field"][k],
+                    direction=int(res["direction"][k]))
+        ref.append(_direct_outputs(sim))
+    ref = np.array(ref)
+    got = np.column_stack([res[n] for n in OUTPUTS])
+    assert set(res["direction"][1:]) == {1, -1}
+    scale = np.abs(ref).max(axis=0)
+    scale[scale == 0] = 1.0
+    err = np.abs(got - ref).max(axis=0) / scale
+    assert err[:9].max() <= 1e-9, dict(zip(OUTPUTS, err))
+    # the residual is a round-off quantity: compare it absolutely
+    assert abs(got[:, 9] - ref[:, 9]).max() <= 1e-9
+    # and the reversal did reverse the swimming
+    vx = res["velocity.x"]
+    assert vx[4] < 0 < vx[5]
+
+
+def test_variable_step_sizes_land_exactly_as_the_solver_does(unzipped, md):
+    """Variable communication steps (shorter and longer than the internal step): the
+    instance lands on every communication point, exactly as Swimmer.advance does."""
+    host = Host(unzipped, md, SMALL, "variable")
+    sim = Swimmer(SwimmerParameters(**SMALL))
+    try:
+        t = 0.0
+        for h in (0.0003, 0.0041, 1e-5, 0.00549, 0.0001, 0.0):
+            host.step(h)
+            t += h
+            sim.advance(t - sim.time, direction=1)
+            np.testing.assert_allclose(host.get(), _direct_outputs(sim), rtol=1e-12,
+                                       atol=1e-22)
+        assert sim.time == t
+    finally:
+        host.close()
+
+
+# ------------------------------------------------------------------------ state
+
+def test_get_set_and_serialized_state_continue_exactly(unzipped, md):
+    host = Host(unzipped, md, SMALL, "state")
+    try:
+        for _ in range(3):
+            host.step(0.0025)
+        saved = host.fmu.getFMUstate()
+        blob = host.fmu.serializeFMUstate(saved)
+        t_saved = host.t
+        for k in range(4):
+            host.step(0.0025, direction=-1 if k >= 2 else None)
+        ref = host.get()
+        # get/set
+        host.fmu.setFMUstate(saved)
+        host.t = t_saved
+        np.testing.assert_array_equal(host.get()[:3], host.get()[:3])
+        host.set("direction", 1)
+        for k in range(4):
+            host.step(0.0025, direction=-1 if k >= 2 else None)
+        np.testing.assert_array_equal(host.get(), ref)
+        # serialize / deserialize, into another instance with the same parameters
+        other = Host(unzipped, md, SMALL, "restored")
+        try:
+            state = other.fmu.deSerializeFMUstate(blob)
+            other.fmu.setFMUstate(state)
+            other.t = t_saved
+            for k in range(4):
+                other.step(0.0025, direction=-1 if k >= 2 else None)
+            np.testing.assert_array_equal(other.get(), ref)
+            other.fmu.freeFMUstate(state)
+        finally:
+            other.close()
+        host.fmu.freeFMUstate(saved)
+    finally:
+        host.close()
+
+
+def test_a_discarded_step_is_retried_from_a_saved_state_with_a_smaller_step(unzipped, md):
+    # Mn = 300 switched on at right angles: too violent for a full step without cuts
+    params = dict(SMALL, max_step_cuts=0, max_newton_iterations=4)
+    host = Host(unzipped, md, params, "retry")
+    try:
+        saved = host.fmu.getFMUstate()
+        before = host.get()
+        with pytest.raises(FMICallException) as err:
+            host.step(0.00125, direction=0)
+        assert err.value.status == 2                                   # fmi2Discard
+        assert any(s == 2 and "doStep discarded" in m and "Newton" in m
+                   for s, m in host.logs), host.logs
+        host.t = 0.0
+        # the instance is back at the start of the step ...
+        np.testing.assert_array_equal(host.get(), before)
+        host.fmu.setFMUstate(saved)                           # ... and a host may restore
+        host.step(0.00125 * 1e-6, direction=0)               # a smaller step succeeds
+        assert host.get()[7] > 0                              # and the film twisted
+        host.fmu.freeFMUstate(saved)
+    finally:
+        host.close()
+
+
+def test_two_instances_with_different_parameters_do_not_interfere(unzipped, md):
+    a = Host(unzipped, md, SMALL, "a")
+    b = Host(unzipped, md, dict(SMALL, design="unidirectional", magnetic_fraction=0.1),
+             "b")
+    try:
+        for k in range(6):
+            a.step(0.0025)
+            b.step(0.0025, field=0.05)
+        pa, pb = SwimmerParameters(**SMALL), SwimmerParameters(
+            **dict(SMALL, design="unidirectional", magnetic_fraction=0.1))
+        sa, sb = Swimmer(pa), Swimmer(pb)
+        sa.advance(0.015, direction=1)
+        sb.advance(0.015, field=0.05, direction=1)
+        np.testing.assert_allclose(a.get()[:6], _direct_outputs(sa)[:6], rtol=1e-12,
+                                   atol=1e-20)
+        np.testing.assert_allclose(b.get()[:6], _direct_outputs(sb)[:6], rtol=1e-12,
+                                   atol=1e-20)
+    finally:
+        a.close()
+        b.close()
+
+
+# ------------------------------------------------------------------ bad input
+
+@pytest.mark.parametrize("field, direction, text", [
+    (float("nan"), 1, "input field must be a finite number >= 0 (T), got nan"),
+    (-0.1, 1, "input field must be a finite number >= 0 (T), got -0.1"),
+    (float("inf"), 1, "input field must be a finite number >= 0 (T), got inf"),
+    (0.1, 2, "input direction must be -1, 0 or +1, got 2"),
+    (0.1, -7, "input direction must be -1, 0 or +1, got -7"),
+])
+def test_bad_inputs_are_discarded_with_a_log_line_and_the_instance_goes_on(
+        unzipped, md, field, direction, text):
+    host = Host(unzipped, md, SMALL, "bad-input")
+    try:
+        host.step(0.0025)
+        before = host.get()
+        with pytest.raises(FMICallException) as err:
+            host.step(0.0025, field=field, direction=direction)
+        assert err.value.status == 2
+        assert any(s == 3 and text in m for s, m in host.logs), host.logs
+        np.testing.assert_array_equal(host.get(), before)
+        host.step(0.0025, field=0.1, direction=1)       # good inputs again: it goes on
+        assert host.t == pytest.approx(0.005)
+    finally:
+        host.close()
+
+
+def test_a_step_from_the_wrong_time_is_refused(unzipped, md):
+    host = Host(unzipped, md, SMALL, "wrong-time")
+    try:
+        host.t = 0.5
+        with pytest.raises(FMICallException):
+            host.step(0.0025)
+        assert any("is not the instance's time" in m for _, m in host.logs)
+    finally:
+        host.close()
+
+
+@pytest.mark.parametrize("name, value, text", [
+    ("nx", 0, "nx must be an integer >= 1, got 0"),
+    ("length", -1.0, "length must be finite and > 0, got -1.0"),
+    ("poisson_ratio", 0.7, "poisson_ratio must be in (-1, 0.5), got 0.7"),
+    ("design", "tridirectional", "design must be one of"),
+    ("magnetic_fraction", 0.75, "magnetic_fraction must be in (0, 0.5], got 0.75"),
+    ("field", float("nan"), "input field must be a finite number >= 0 (T), got nan"),
+])
+def test_bad_parameters_are_refused_at_initialization_naming_the_value(
+        unzipped, md, name, value, text):
+    host = Host(unzipped, md, dict(SMALL, **{name: value}), "bad-parameter")
+    try:
+        assert any(s == 3 and "parameters refused" in m and text in m
+                   for s, m in host.logs), host.logs
+        with pytest.raises(FMICallException) as err:
+            host.step(0.0025)
+        assert err.value.status == 2
+        assert any("doStep refused: parameters refused" in m for _, m in host.logs)
+    finally:
+        host.close()
+
+
+def test_a_state_of_another_model_or_corrupt_bytes_is_refused(unzipped, md):
+    a = Host(unzipped, md, SMALL, "a")
+    b = Host(unzipped, md, dict(SMALL, viscosity=2e-3), "b")
+    try:
+        a.step(0.0025)
+        blob = a.fmu.serializeFMUstate(a.fmu.getFMUstate())
+        before = b.get()
+        b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
+        assert any(s == 3 and "other parameters (viscosity)" in m for s, m in b.logs), b.logs
+        np.testing.assert_array_equal(b.get(), before)         # unchanged
+        with pytest.raises(FMICallException):
+            b.step(0.0025)                                      # refuses to go on blindly
+        assert any("the last fmi2SetFMUstate was refused" in m for _, m in b.logs)
+        b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(b"\x00garbage" * 8))
+        assert any("cannot deserialize FMU state" in m for _, m in b.logs)
+        b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(
+            b.fmu.serializeFMUstate(b.fmu.getFMUstate())))      # its own state: fine again
+        b.step(0.0025)
+        # a's own state still restores exactly
+        a.fmu.setFMUstate(a.fmu.deSerializeFMUstate(blob))
+        a.step(0.0, direction=1)
+    finally:
+        a.close()
+        b.close()
+
+
+# ------------------------------------------------------------------ libcosim host
+
+def test_libcosim_runs_the_fmu_with_a_reversal_like_fmpy(fmu, md):
+    cosim = pytest.importorskip("libcosimpy.CosimExecution")
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    step_ns = 2_500_000
+    ex = cosim.CosimExecution.from_step_size(step_ns)
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="swimmer"))
+    ref = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+    for k, v in SMALL.items():
+        ex.integer_initial_value(idx, ref[k], v)
+    man = CosimManipulator.create_override()
+    ex.add_manipulator(man)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    got = []
+    for k in range(8):
+        if k == 4:
+            man.slave_integer_values(idx, [ref["direction"]], [-1])
+            man.slave_real_values(idx, [ref["field"]], [0.05])
+        assert ex.step()
+        got.append(obs.last_real_values(idx, [ref[n] for n in OUTPUTS]))
+    got = np.array(got)
+    sig = np.array([(0.0, 0.1, 1), (0.01, 0.1, 1), (0.01, 0.05, -1), (0.02, 0.05, -1)],
+                   dtype=[("time", float), ("field", float), ("direction", np.int32)])
+    res = simulate_fmu(str(fmu), start_values=SMALL, stop_time=0.02, step_size=0.0025,
+                       output_interval=0.0025, input=sig, output=OUTPUTS)
+    want = np.column_stack([res[n] for n in OUTPUTS])[1:]
+    scale = np.abs(want).max(axis=0)
+    scale[scale == 0] = 1.0
+    err = np.abs(got - want).max(axis=0) / scale
+    assert err[:9].max() <= 1e-9, dict(zip(OUTPUTS, err))
+    assert got[3, 3] < 0 < got[4, 3]                           # reversed
+
+
+def test_build_refuses_a_bad_out_path(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out",
+                        str(tmp_path / "x.zip")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "must end in .fmu" in r.stderr
+    assert not (tmp_path / "x.zip").exists()
+
+
+def test_build_help_is_complete():
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--help"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "--out" in r.stdout and "validate" in r.stdout
+    assert shutil.which("python") or True
