@@ -95,6 +95,31 @@ def bundle_name():
     return "chiral_swimmer_v" + __version__.replace(".", "_").replace("-", "_")
 
 
+def variables_markdown():
+    """The FMU's variables as a Markdown table (the README's table is this text)."""
+    sys.path.insert(0, str(HERE))
+    try:
+        from swimmer_fmu.slave import INPUTS, OUTPUTS, PARAMETERS
+    finally:
+        sys.path.pop(0)
+
+    def fmt(value):
+        return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+    rows = ["| name | causality | type | unit | start | description |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    kind = {float: "Real", int: "Integer", str: "String"}
+    for name, k, unit, start, text in INPUTS:
+        rows.append(f"| `{name}` | input | {kind[k]} | {unit or '-'} | {fmt(start)} | {text} |")
+    for name, unit, text in OUTPUTS:
+        rows.append(f"| `{name}` | output | Real | {unit or '-'} | | {text} |")
+    for v in PARAMETERS:
+        unit = "-" if v.unit in ("", "1") else v.unit
+        rows.append(f"| `{v.name}` | parameter | {kind[v.kind]} | {unit} | {fmt(v.default)} "
+                    f"| {v.description} ({v.range_text}) |")
+    return "\n".join(rows) + "\n"
+
+
 def complete_model_description(xml_text, units, starts):
     """modelDescription.xml with units, ModelStructure and checks; (text, problems)."""
     root = ET.fromstring(xml_text)
@@ -204,7 +229,13 @@ def main(argv=None):
     parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="PATH",
                         help=f"where to write the FMU (path ending in .fmu; default "
                              f"{DEFAULT_OUT.relative_to(HERE)})")
+    parser.add_argument("--variables", action="store_true",
+                        help="print the FMU's variables as a Markdown table and exit (builds "
+                             "nothing)")
     args = parser.parse_args(argv)
+    if args.variables:
+        sys.stdout.write(variables_markdown())
+        return 0
     if not args.out.endswith(".fmu"):
         parser.error(f"argument --out: the FMU file name must end in .fmu, got {args.out!r}")
     t0 = time.perf_counter()

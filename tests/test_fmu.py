@@ -439,3 +439,67 @@ def test_build_help_is_complete():
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "--out" in r.stdout and "validate" in r.stdout
     assert shutil.which("python") or True
+
+
+# ------------------------------------------------------------------------ C host
+
+def _python_runtime_env():
+    """The environment the README tells a C host to use (libpython preloaded, the
+    environment's site-packages on PYTHONPATH)."""
+    import os
+    import site
+    import sysconfig
+
+    lib = os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
+    env = dict(os.environ, LD_PRELOAD=lib, PYTHONPATH=site.getsitepackages()[0])
+    return env, lib
+
+
+def _run_c_host(unzipped, md, tmp_path, quick_exit):
+    import os
+    import sysconfig
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None or not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        pytest.skip("needs a C compiler and a shared libpython")
+    env, lib = _python_runtime_env()
+    assert os.path.exists(lib)
+    if quick_exit:
+        env["FMI2_HOST_QUICK_EXIT"] = "1"
+    exe = tmp_path / "fmi2_host"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
+                    "-ldl"], check=True, capture_output=True, timeout=120)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    so = Path(unzipped) / "binaries" / "linux64" / "ChiralSwimmer.so"
+    uri = (Path(unzipped) / "resources").as_uri()
+    names = ["position.x", "velocity.x", "theta_max"]
+    cmd = [str(exe), str(so), uri, md.guid, "0.0025", "8", "4", str(vr["direction"])]
+    cmd += [str(vr[n]) for n in names] + ["-p"] + [f"{vr[k]}={v}" for k, v in SMALL.items()]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env), names
+
+
+def test_a_c_host_runs_the_fmu_as_the_readme_says(unzipped, md, tmp_path, fmu):
+    r, names = _run_c_host(unzipped, md, tmp_path, quick_exit=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    got = np.array([[float(x) for x in line.split()] for line in r.stdout.splitlines()])
+    sig = np.array([(0.0, 1), (0.01, 1), (0.01, -1), (0.02, -1)],
+                   dtype=[("time", float), ("direction", np.int32)])
+    res = simulate_fmu(str(fmu), start_values=SMALL, stop_time=0.02, step_size=0.0025,
+                       output_interval=0.0025, input=sig, output=names)
+    want = np.column_stack([res[n] for n in names])[1:]
+    np.testing.assert_allclose(got[:, 0], res["time"][1:], rtol=1e-12)
+    np.testing.assert_allclose(got[:, 1:], want, rtol=1e-9, atol=1e-18)
+    assert got[3, 2] < 0 < got[4, 2]                 # velocity.x reversed
+    assert "ChiralSwimmer 0.1" in r.stderr          # the FMU's log reached the host
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "pythonfmu 0.7.0 with scipy loaded: a C host that returns from main() aborts in the "
+    "exit handlers (glibc 'free(): corrupted unsorted chunks' in libgfortran's "
+    "close_units, exit status -6) after all its work; reproduced with a trivial pythonfmu "
+    "FMU that only imports scipy.linalg. Hosts can leave with _exit() after "
+    "fmi2FreeInstance (see the README)."))
+def test_a_c_host_exits_cleanly_through_exit_handlers(unzipped, md, tmp_path):
+    r, _ = _run_c_host(unzipped, md, tmp_path, quick_exit=False)
+    assert len(r.stdout.splitlines()) == 8            # the work itself was done
+    assert r.returncode == 0, r.stderr[-300:]

@@ -5,6 +5,7 @@ import re
 import warnings
 
 import numpy as np
+import pytest
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 
@@ -35,3 +36,28 @@ def test_readme_python_example_runs():
     assert sim.time == state.time  # restored
     x, theta = sim.twist_profile()
     assert np.degrees(np.max(np.abs(theta))) > 170
+
+
+def test_readme_fmu_variable_table_is_the_generated_one():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(README.parent / "build_fmu.py"), "--variables"],
+                       capture_output=True, text=True, timeout=120, check=True)
+    assert r.stdout.strip() in README.read_text()
+
+
+def test_readme_fmu_example_runs(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, str(README.parent / "build_fmu.py"), "--out",
+                    str(tmp_path / "dist" / "ChiralSwimmer.fmu")], check=True,
+                   capture_output=True, timeout=300)
+    code = _blocks("python")[1]
+    assert "simulate_fmu" in code
+    monkeypatch.chdir(tmp_path)
+    ns = {}
+    exec(compile(code.replace("print(", "(lambda *a: None)("), "README", "exec"), ns)
+    speed = ns["res"]["period_speed"][-1]
+    assert speed == pytest.approx(-7.7e-4, rel=0.02)
