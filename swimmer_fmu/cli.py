@@ -504,13 +504,32 @@ class Progress:
         self.interval, self.line_every = interval, line_every
         self.start = time.perf_counter()
         self.k = 0
+        self.window = 50
+        self._marks = [(0, self.start)]
         self._last_draw = -math.inf
         self._last_decile = 0
         self._drawn = False
 
+    def _eta(self, k, now):
+        """Seconds left, from the rate of the steps after the first.
+
+        The first step is left out as soon as there is a second: it can cost many
+        times a periodic step (the field switching on), and an average that includes
+        it overestimates the time left badly.
+        """
+        marks = self._marks
+        ref = [m for m in marks if m[0] >= 1] if k >= 2 else marks
+        if len(ref) < 2:
+            ref = marks
+        (k0, t0), (k1, t1) = ref[0], ref[-1]
+        if k1 <= k0 or t1 <= t0:
+            return math.inf
+        return (self.total - k) * (t1 - t0) / (k1 - k0)
+
     def line(self, k, sim_time, stage=""):
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / k * (self.total - k) if k > 0 else math.inf
+        now = time.perf_counter()
+        elapsed = now - self.start
+        eta = self._eta(k, now) if k > 0 else math.inf
         frac = min(k / self.total, 1.0)
         n = 24
         bar = "#" * int(round(frac * n))
@@ -524,6 +543,11 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
+        marks = self._marks
+        if marks[-1][0] != k:
+            marks.append((k, now))
+            if len(marks) > self.window + 2:    # keep mark 1 (the end of the first step)
+                del marks[2:len(marks) - self.window]
         if self.tty:
             if now - self._last_draw >= self.interval or k >= self.total:
                 self.stream.write("\r" + self.line(k, sim_time, stage) + "\033[K")
@@ -562,13 +586,39 @@ def _plural(n, word):
 
 
 def _check_output_path(parser, opt, path):
+    """Refuse (usage error) an output path that cannot be written, before any work.
+
+    The directory must exist and a file must be creatable in it (tried for real: a
+    permission bit or a read-only mount is not enough to know); ``path`` must not be
+    a directory.
+    """
+    import tempfile
+
     parent = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(parent):
         parser.error(f"argument {opt}: directory {parent!r} of {path!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        parser.error(f"argument {opt}: directory {parent!r} of {path!r} is not writable")
     if os.path.isdir(path):
         parser.error(f"argument {opt}: {path!r} is a directory, expected a file name")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        parser.error(f"argument {opt}: cannot write into directory {parent!r} of {path!r} "
+                     f"({exc.strerror or exc})")
+
+
+def _check_distinct_outputs(parser, outputs):
+    """Refuse two output options naming the same file."""
+    seen = {}
+    for opt, path in outputs:
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            parser.error(f"argument {opt}: {path!r} is the same file as {seen[key][0]} "
+                         f"{seen[key][1]!r}; give each output its own file")
+        seen[key] = (opt, path)
 
 
 def _cmd_simulate(args, parser):
@@ -580,6 +630,10 @@ def _cmd_simulate(args, parser):
         parser.error(f"argument --twist-periods: must be a finite number >= 0, got {twist!r}")
     if args.cycles < 1:
         parser.error(f"argument --cycles: must be an integer >= 1, got {args.cycles!r}")
+    if p.frequency == 0:
+        parser.error("argument --frequency: 0 Hz holds the field still, so there are no "
+                     "rotating periods to run (--cycles); give a frequency > 0")
+    _check_distinct_outputs(parser, [("--out", args.out), ("--plot", args.plot)])
     _check_output_path(parser, "--out", args.out)
     if args.plot is not None:
         _check_output_path(parser, "--plot", args.plot)
@@ -597,6 +651,8 @@ def _cmd_simulate(args, parser):
         sim = solver.Swimmer(p)
     except ValueError as exc:
         _parameter_error(parser, exc)
+    except MemoryError as exc:
+        parser.error(f"arguments --nx/--ny: {exc}")
     spp = p.steps_per_period
     period = sim.dt * spp                    # nominal period (also for a static field)
     twist_steps = int(math.ceil(twist * spp * (1 - 1e-12))) if twist > 0 else 0
@@ -656,8 +712,14 @@ def _cmd_simulate(args, parser):
             plot_note = f"not written ({type(exc).__name__}: {exc})"
             status = status or 1
 
-    U = float(speeds[-1]) if speeds.size else math.nan
-    U_star = U / p.speed_scale if p.speed_scale > 0 else math.nan
+    if speeds.size:
+        U = float(speeds[-1])
+        U_text = f"{U:.6g} m/s (mean x-velocity over the last full period)"
+        U_star_text = f"{U / p.speed_scale:.6g} (U L / (omega W^2))"
+    else:
+        why = (f"no full rotating period completed (the run stopped at t = {t[-1]:.6g} s)"
+               if error is not None else "no full rotating period completed")
+        U_text = U_star_text = f"not available: {why}"
     theta_final = float(np.degrees(th[-1]))
     theta_peak = float(np.degrees(np.max(th)))
     stages = (f"{_plural(twist, 'period')} static field ({twist_steps} steps), then "
@@ -672,8 +734,8 @@ def _cmd_simulate(args, parser):
         ("fluid number Fn", f"{p.fluid_number:.6g}"),
         ("magnetic number Mn", f"{p.magnetic_number:.6g}"),
         ("responsiveness M*", f"{p.responsiveness:.6g}"),
-        ("swimming speed U", f"{U:.6g} m/s (mean x-velocity over the last full period)"),
-        ("normalized speed U*", f"{U_star:.6g} (U L / (omega W^2))"),
+        ("swimming speed U", U_text),
+        ("normalized speed U*", U_star_text),
         ("period speeds", ", ".join(f"{s:.4g}" for s in speeds) + " m/s"
                           if speeds.size else "none (no full rotating period)"),
         ("twist theta_max", f"{theta_final:.4g} deg at the end "

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 
 __all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
@@ -66,17 +67,22 @@ def _range_text(lo, lo_in, hi, hi_in):
         return "finite"
     if math.isinf(hi):
         return f"finite and {'>=' if lo_in else '>'} {lo:g}"
+    if math.isinf(lo):
+        return f"finite and {'<=' if hi_in else '<'} {hi:g}"
     return f"in {'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def is_real_number(value):
+    """True for int, float and numpy scalars; False for bool, str and everything else."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def _check_float(name, value, lo, lo_in, hi, hi_in):
     allowed = _range_text(lo, lo_in, hi, hi_in)
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number {allowed}, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number {allowed}, got {value!r}") from None
+    if not is_real_number(value):
+        raise ValueError(f"{name} must be a real number {allowed}, got {value!r} "
+                         f"({type(value).__name__})")
+    v = float(value)
     ok = (math.isfinite(v)
           and (v >= lo if lo_in else v > lo)
           and (v <= hi if hi_in else v < hi))
@@ -91,6 +97,13 @@ def _check_int(name, value, minimum):
     if int(value) < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _smallest_cell_fraction(n, grading):
+    """Smallest cell of an n-cell grid on [0, 1] (cosine: (1 - cos(pi / n)) / 2)."""
+    if grading == "cosine":
+        return (1.0 - math.cos(math.pi / n)) / 2.0
+    return 1.0 / n
 
 
 def _is_integer(value):
@@ -177,26 +190,30 @@ VARIABLES = (
              "magnetic layout: one magnetic end magnetized +y (unidirectional), or two "
              "ends magnetized +y and -y (bidirectional)",
              group="design", choices=DESIGNS),
-    Variable("length", float, 100e-6, "m", "film length along x", "L", lower=0.0),
-    Variable("width", float, 20e-6, "m", "film width along y", "W", lower=0.0),
-    Variable("thickness", float, 2e-6, "m", "film thickness", "h", lower=0.0),
+    Variable("length", float, 100e-6, "m", "film length along x", "L",
+             lower=1e-9, lower_inclusive=True, upper=1.0, upper_inclusive=True),
+    Variable("width", float, 20e-6, "m", "film width along y", "W",
+             lower=1e-9, lower_inclusive=True, upper=1.0, upper_inclusive=True),
+    Variable("thickness", float, 2e-6, "m", "film thickness", "h",
+             lower=1e-10, lower_inclusive=True, upper=0.1, upper_inclusive=True),
     Variable("youngs_modulus", float, 490.6e3, "Pa", "Young's modulus of the film", "E",
-             lower=0.0),
+             lower=1.0, lower_inclusive=True, upper=1e12, upper_inclusive=True),
     Variable("poisson_ratio", float, 0.3, "", "Poisson ratio of the film", "nu",
              lower=-1.0, upper=0.5),
     Variable("viscosity", float, 1e-3, "Pa s", "dynamic viscosity of the fluid", "mu",
-             lower=0.0),
+             lower=1e-6, lower_inclusive=True, upper=1e6, upper_inclusive=True),
     Variable("magnetization", float, 6e5 * math.pi, "A/m",
-             "remanent magnetization of the magnetic part(s)", "M",
-             lower=0.0, lower_inclusive=True),
+             "remanent magnetization of the magnetic part(s) (the bound is generous: "
+             "from_dimensionless may need more than real magnets give)", "M",
+             lower=0.0, lower_inclusive=True, upper=1e12, upper_inclusive=True),
     Variable("magnetic_fraction", float, 0.05, "",
              "L0/L, length fraction of one magnetic part ((0, 1] unidirectional, "
              "(0, 0.5] bidirectional)", "L0/L", lower=0.0, upper=1.0, upper_inclusive=True),
     Variable("field", float, 0.1, "T", "magnitude of the rotating magnetic field", "B",
-             lower=0.0, lower_inclusive=True),
+             lower=0.0, lower_inclusive=True, upper=100.0, upper_inclusive=True),
     Variable("frequency", float, 100.0, "Hz",
              "rotation frequency of the field about +x (omega = 2 pi frequency)", "f",
-             lower=0.0, lower_inclusive=True),
+             lower=0.0, lower_inclusive=True, upper=1e9, upper_inclusive=True),
     Variable("phi0", float, 0.5 * math.pi, "rad",
              "initial field angle: B(0) = B (0, cos phi0, sin phi0); sets the handedness "
              "of the bidirectional twist", group="numerical"),
@@ -330,6 +347,44 @@ class SwimmerParameters:
                 f"{self.magnetic_fraction:g} (magnetic boundaries at x = "
                 f"{[round(x, 15) for x in self.magnetic_boundaries]} m must be interior "
                 f"grid lines), got {self.nx}")
+        if not self.thickness < min(self.length, self.width):
+            raise ValueError(f"thickness must be smaller than the length and the width (a thin "
+                             f"film), got thickness {self.thickness!r} m with length "
+                             f"{self.length!r} m and width {self.width!r} m")
+        self._check_derived()
+
+    def _check_derived(self):
+        """Every derived number the solver uses is finite and positive where it must be."""
+        derived = {
+            "shear modulus G (Pa)": (self.shear_modulus, True),
+            "fluid number Fn": (self.fluid_number, False),
+            "magnetic number Mn": (self.magnetic_number, False),
+            "speed scale omega W^2/L (m/s)": (self.speed_scale, False),
+            "bending-moment scale G h^3 W / L (N m)": (
+                self.shear_modulus * self.thickness**3 * self.width / self.length, True),
+            "fluid-elastic time 12 mu W L^2 / (G h^3) (s)": (
+                12 * self.viscosity * self.width * self.length**2
+                / (self.shear_modulus * self.thickness**3), True),
+            "smallest cell along x (m)": (self.length * _smallest_cell_fraction(
+                self.nx, self.mesh_grading), True),
+            "smallest cell across (m)": (self.width * _smallest_cell_fraction(
+                self.ny, self.mesh_grading), True),
+        }
+        if self.frequency > 0:
+            derived["time step period / steps_per_period (s)"] = (self.time_step, True)
+        if self.frequency > 0:
+            derived["fluid number Fn (with a rotating field)"] = (self.fluid_number, True)
+        if self.magnetization > 0 and self.field > 0:
+            derived["magnetic number Mn (with a magnetized film in a field)"] = (
+                self.magnetic_number, True)
+        if self.fluid_number > 0:
+            derived["responsiveness M* = Mn / Fn"] = (self.responsiveness, False)
+        for label, (value, positive) in derived.items():
+            if not math.isfinite(value) or (value <= 0 if positive else value < 0):
+                raise ValueError(
+                    f"these parameters give a {label} of {value!r}, which is not "
+                    f"{'finite and > 0' if positive else 'finite'}: bring the inputs into "
+                    f"a physical range (see the parameter table)")
 
     # ------------------------------------------------------------------ derived
 

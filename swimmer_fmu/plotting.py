@@ -8,6 +8,8 @@ calling process. No physics here: the figure draws arrays it is given.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 __all__ = ["plot_run", "supported_formats"]
@@ -137,5 +139,14 @@ def plot_run(path, *, t, centroid, period_speeds, speed_scale, twist_x, twist_th
     ax.set_zlabel("z (um)")
     ax.set_title("(d) final shape")
 
-    fig.savefig(path, dpi=120)
+    # atomic: write a temporary file in the same directory, then rename it
+    path = os.fspath(path)
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or None
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        fig.savefig(tmp, dpi=120, format=fmt)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return path

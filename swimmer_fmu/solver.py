@@ -36,6 +36,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import time as _time
 from dataclasses import dataclass, field as dc_field, fields
 
@@ -44,7 +45,7 @@ import scipy.linalg as sla
 
 from . import magnetics
 from .mesh import film_mesh
-from .params import SwimmerParameters
+from .params import SwimmerParameters, is_real_number
 from .shell import ShellModel, rotation_update
 from .stokes import single_layer_matrix, traction_force_matrix
 
@@ -207,20 +208,35 @@ class SimulationResult:
 
     @property
     def swimming_speed(self):
-        """Mean centroid x-velocity over the last full period, m/s (nan if none)."""
-        return float(self.period_speeds[-1]) if self.period_speeds.size else float("nan")
+        """Mean centroid x-velocity over the last full period, m/s.
+
+        Raises ``ValueError`` (saying why) when no full rotating period was recorded,
+        e.g. a run that stopped early: the speed is then not defined.
+        """
+        if not self.period_speeds.size:
+            raise ValueError(
+                "swimming speed not available: no full rotating field period was recorded "
+                f"(recorded {self.t[-1] - self.t[0]:.6g} s, period {self.period:.6g} s)")
+        return float(self.period_speeds[-1])
 
     def to_csv(self, path):
-        """Write the time series to ``path`` (SI units, header row)."""
+        """Write the time series to ``path`` (SI units, header row), atomically."""
         cols = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
                 "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
         data = np.column_stack([self.t, self.centroid, self.velocity, self.field,
                                 self.theta_max, self.phase_lag])
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(cols)
-            for row in data:
-                w.writerow([repr(float(v)) for v in row])
+        tmp = f"{path}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(cols)
+                for row in data:
+                    w.writerow([repr(float(v)) for v in row])
+            os.replace(tmp, path)   # atomic: a reader never sees half a file
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
 
 
 class Recorder:
@@ -293,23 +309,58 @@ class Recorder:
 
 
 def _check_field(value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"field must be a finite number >= 0 (T), got {value!r}") from None
-    if not math.isfinite(v) or v < 0:
+    if not is_real_number(value) or not math.isfinite(float(value)) or value < 0:
         raise ValueError(f"field must be a finite number >= 0 (T), got {value!r}")
-    return v
+    return float(value)
 
 
 def _check_direction(value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or value not in (-1, 0, 1):
+        raise ValueError(f"direction must be the integer -1, 0 or +1, got {value!r}")
+    return int(value)
+
+
+def _check_duration(value):
+    if not is_real_number(value) or not math.isfinite(float(value)) or value < 0:
+        raise ValueError(f"duration must be a finite number >= 0 (s), got {value!r}")
+    return float(value)
+
+
+def memory_estimate(params):
+    """Bytes of the dense arrays one time step holds at once (an upper estimate).
+
+    Per step: the single-layer matrix, its LU and the assembly temporaries, the
+    traction-force matrix, the drag matrix and its scaled copy (ten (3N)^2 arrays in
+    all), the coupled tangent and its factorization (two (6N)^2), N = (nx + 1)(ny + 1)
+    nodes, 8 bytes a number, plus 16 MiB of fixed working space (quadrature chunks).
+    Measured peaks (tracemalloc, one step): 0.30 / 0.59 / 0.79 of this estimate at
+    39 / 105 / 369 nodes.
+    """
+    n = (params.nx + 1) * (params.ny + 1)
+    return 8 * (10 * (3 * n) ** 2 + 2 * (6 * n) ** 2) + 16 * 2**20
+
+
+def available_memory():
+    """Bytes of memory available to this process now (Linux MemAvailable; else None)."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"direction must be -1, 0 or +1, got {value!r}") from None
-    if v not in (-1.0, 0.0, 1.0):
-        raise ValueError(f"direction must be -1, 0 or +1, got {value!r}")
-    return int(v)
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _bytes_text(n):
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
 
 
 def _check_state_values(state, n):
@@ -361,6 +412,12 @@ class Swimmer:
     def __init__(self, params: SwimmerParameters):
         if not isinstance(params, SwimmerParameters):
             raise TypeError(f"params must be a SwimmerParameters, got {type(params).__name__}")
+        need, have = memory_estimate(params), available_memory()
+        if have is not None and need > have:
+            raise MemoryError(
+                f"a {params.nx} x {params.ny} mesh needs about {_bytes_text(need)} of dense "
+                f"matrices per time step, but this machine has {_bytes_text(have)} available; "
+                "use a coarser mesh (nx, ny)")
         self.params = p = params
         L, W = p.length, p.width
         lines = sorted({x for a, b, _ in p.magnetic_intervals for x in (a, b)})
@@ -518,6 +575,8 @@ class Swimmer:
         the time elapsed; at ``t = 0`` the result is zero. The centroid is
         interpolated linearly between converged sub-steps.
         """
+        if window is not None and not is_real_number(window):
+            raise ValueError(f"window must be a finite number > 0 (s), got {window!r}")
         T = self.period if window is None else float(window)
         if not (math.isfinite(T) and T > 0):
             raise ValueError(f"window must be a finite number > 0 (s), got {window!r}")
@@ -768,13 +827,7 @@ class Swimmer:
             Newton failed after the allowed step cuts; the swimmer stays at the
             last converged sub-step.
         """
-        try:
-            duration = float(duration)
-        except (TypeError, ValueError):
-            raise ValueError(f"duration must be a finite number >= 0 (s), got {duration!r}") \
-                from None
-        if not math.isfinite(duration) or duration < 0:
-            raise ValueError(f"duration must be a finite number >= 0 (s), got {duration!r}")
+        duration = _check_duration(duration)
         if field is not None:
             self._state.field = _check_field(field)
         if direction is not None:
@@ -809,6 +862,9 @@ class Swimmer:
         """
         if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
             raise ValueError(f"cycles must be an integer >= 1, got {cycles!r}")
+        if self.params.frequency == 0:
+            raise ValueError("run() needs a rotating field: frequency is 0, so there is no "
+                             "field period to run (use advance() for a static field)")
         if direction is None and self._state.direction == 0 and self.params.frequency > 0:
             direction = 1
         if field is not None:

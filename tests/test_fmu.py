@@ -361,6 +361,17 @@ def test_bad_parameters_are_refused_at_initialization_naming_the_value(
         host.close()
 
 
+def test_a_mesh_that_cannot_fit_is_refused_at_initialization(unzipped, md):
+    host = Host(unzipped, md, dict(SMALL, nx=2000, ny=400), "huge")
+    try:
+        assert any(s == 3 and "does not fit in memory" in m and "available" in m
+                   for s, m in host.logs), host.logs
+        with pytest.raises(FMICallException):
+            host.step(0.0025)
+    finally:
+        host.close()
+
+
 def test_a_state_of_another_model_or_corrupt_bytes_is_refused(unzipped, md):
     a = Host(unzipped, md, SMALL, "a")
     b = Host(unzipped, md, dict(SMALL, viscosity=2e-3), "b")

@@ -1,0 +1,281 @@
+"""Bad input fails early and clearly, nothing is lost, nothing is silently wrong.
+
+One section per class of problem; each checks the command line (exit code and
+message, nothing written), the Python API (exception type and message) and, where
+the class applies there, the FMU (see also tests/test_fmu.py and tests/test_state.py).
+"""
+
+import itertools
+import math
+import os
+import warnings
+
+import numpy as np
+import pytest
+
+from swimmer_fmu import Swimmer, SwimmerParameters
+from swimmer_fmu import cli
+from swimmer_fmu.cli import main
+from swimmer_fmu.params import VARIABLE
+from swimmer_fmu.solver import Recorder, SimulationResult, memory_estimate
+
+TINY = ["--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "1", "--quiet"]
+
+
+@pytest.fixture(autouse=True)
+def _quiet_linalg():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        yield
+
+
+@pytest.fixture
+def no_solver(monkeypatch):
+    """Fail the test if the CLI gets as far as building a swimmer."""
+    import swimmer_fmu.solver as solver
+
+    def refuse(*a, **k):
+        raise AssertionError("the CLI started the work before refusing")
+
+    monkeypatch.setattr(solver, "Swimmer", refuse)
+
+
+# ------------------------------------------------------ 1. outputs checked first
+
+@pytest.mark.parametrize("path", ["/proc/x.csv", "/nonexistent-dir/x.csv"])
+def test_unwritable_out_is_refused_before_any_step(path, capsys, no_solver):
+    assert main(["simulate", *TINY, "--out", path]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and path in err
+    assert not os.path.exists(path)
+
+
+def test_out_and_plot_naming_one_file_are_refused(tmp_path, capsys, no_solver):
+    f = tmp_path / "f.png"
+    assert main(["simulate", *TINY, "--out", str(f), "--plot", str(f)]) == 2
+    assert "same file" in capsys.readouterr().err
+    assert not f.exists()
+    # also through another spelling of the same path
+    g = tmp_path / "sub"
+    g.mkdir()
+    assert main(["simulate", *TINY, "--out", str(g / ".." / "f.png"), "--plot", str(f)]) == 2
+    assert not f.exists()
+
+
+def test_csv_is_written_atomically(tmp_path, monkeypatch):
+    """A failure while writing leaves the previous file intact and no temporary."""
+    out = tmp_path / "run.csv"
+    out.write_text("previous results\n")
+    res = SimulationResult(np.arange(3.0), np.zeros((3, 3)), np.zeros((3, 3)),
+                           np.zeros((3, 3)), np.zeros(3), np.zeros(3), 1.0)
+    import csv
+
+    class Broken:
+        def __init__(self, fh):
+            self.n = 0
+
+        def writerow(self, row):
+            self.n += 1
+            if self.n > 2:
+                raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(csv, "writer", Broken)
+    with pytest.raises(OSError):
+        res.to_csv(out)
+    assert out.read_text() == "previous results\n"
+    assert os.listdir(tmp_path) == ["run.csv"]
+
+
+def test_plot_is_written_atomically(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from swimmer_fmu import plotting
+
+    out = tmp_path / "run.png"
+    out.write_bytes(b"old figure")
+
+    def broken(self, fname, **kw):
+        with open(fname, "wb") as fh:
+            fh.write(b"half a png")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", broken)
+    x = np.linspace(0, 1e-4, 5)
+    with pytest.raises(OSError):
+        plotting.plot_run(out, t=np.arange(3.0), centroid=np.zeros((3, 3)),
+                          period_speeds=np.zeros(0), speed_scale=1.0, twist_x=x,
+                          twist_theta=np.zeros(5), positions=np.c_[x, x, x][:3],
+                          triangles=np.array([[0, 1, 2]]))
+    assert out.read_bytes() == b"old figure"
+    assert os.listdir(tmp_path) == ["run.png"]
+
+
+# ------------------------------------ 2. finite inputs whose derived numbers overflow
+
+@pytest.mark.parametrize("option, value", [
+    ("--length", "1e200"), ("--thickness", "1e-300"), ("--youngs-modulus", "1e300"),
+    ("--viscosity", "1e300"), ("--frequency", "1e300"), ("--field", "1e300"),
+    ("--magnetization", "1e300"), ("--width", "1e-300"),
+])
+def test_implausible_physical_inputs_are_refused_with_their_range(option, value, capsys,
+                                                                 tmp_path, no_solver):
+    out = tmp_path / "x.csv"
+    assert main(["simulate", *TINY, option, value, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert option in err and "must be in [" in err
+    assert not out.exists()
+    name = option[2:].replace("-", "_")
+    with pytest.raises(ValueError, match=name):
+        SwimmerParameters(**{name: float(value)})
+
+
+def test_every_corner_of_the_plausible_ranges_is_refused_or_finite():
+    """At the bounds, either the parameters are refused with a message, or every
+    derived number the solver uses is finite (no overflow, no division by zero)."""
+    names = ["length", "width", "thickness", "youngs_modulus", "viscosity", "frequency",
+             "magnetization", "field"]
+    built = refused = 0
+    for corner in itertools.product((0, 1), repeat=len(names)):
+        kw = {}
+        for name, hi in zip(names, corner):
+            v = VARIABLE[name]
+            kw[name] = v.upper if hi else max(v.lower, 1e-300 if v.lower == 0 else v.lower)
+        try:
+            p = SwimmerParameters(nx=20, ny=4, **kw)
+        except ValueError as exc:
+            assert "must be" in str(exc) or "not finite" in str(exc) or "thin" in str(exc)
+            refused += 1
+            continue
+        built += 1
+        for value in (p.fluid_number, p.magnetic_number, p.speed_scale, p.time_step,
+                      p.shear_modulus, p.responsiveness):
+            assert math.isfinite(value), kw
+    assert built > 0 and refused > 0
+
+
+def test_thickness_must_be_thin():
+    with pytest.raises(ValueError, match="thin film"):
+        SwimmerParameters(thickness=30e-6)
+
+
+# ---------------------------------------------------------- 3. work that cannot fit
+
+def test_a_mesh_that_cannot_fit_is_refused_with_the_estimate(capsys, tmp_path):
+    p = SwimmerParameters(nx=2000, ny=400)
+    assert memory_estimate(p) > 1e14
+    with pytest.raises(MemoryError, match=r"needs about .* available"):
+        Swimmer(p)
+    out = tmp_path / "x.csv"
+    assert main(["simulate", "--nx", "2000", "--ny", "400", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "needs about" in err and "available" in err
+    assert not out.exists()
+
+
+def test_memory_estimate_is_an_upper_bound_of_a_real_step():
+    import tracemalloc
+
+    p = SwimmerParameters(nx=12, ny=2, steps_per_period=8)
+    tracemalloc.start()
+    sim = Swimmer(p)
+    sim.advance(sim.dt, direction=1)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < memory_estimate(p)           # numpy allocations are traced
+    assert memory_estimate(p) < 20 * peak      # and not absurdly pessimistic
+
+
+# ------------------------------------------------------ 5. degenerate protocols
+
+def test_frequency_zero_with_rotating_periods_is_refused(capsys, tmp_path, no_solver):
+    out = tmp_path / "x.csv"
+    assert main(["simulate", *TINY, "--frequency", "0", "--out", str(out)]) == 2
+    assert "--frequency" in capsys.readouterr().err
+    assert not out.exists()
+    sim = Swimmer(SwimmerParameters(nx=6, ny=1, frequency=0.0, steps_per_period=8))
+    with pytest.raises(ValueError, match="rotating field"):
+        sim.run(cycles=1)
+
+
+def test_undefined_speed_is_reported_as_not_available(tmp_path, capsys, monkeypatch):
+    import swimmer_fmu.solver as solver
+
+    real = solver.Swimmer.advance
+    calls = {"n": 0}
+
+    def advance(self, duration, field=None, direction=None, callback=None):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise solver.SwimmerConvergenceError("forced failure (test)", self.time, self.dt)
+        return real(self, duration, field=field, direction=direction, callback=callback)
+
+    monkeypatch.setattr(solver.Swimmer, "advance", advance)
+    code = main(["simulate", "--design", "unidirectional", "--magnetic-fraction", "0.2",
+                 *TINY, "--out", str(tmp_path / "x.csv")])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "nan" not in out.lower()
+    assert "not available: no full rotating period completed" in out
+    # the API says so too
+    p = SwimmerParameters(nx=6, ny=1, steps_per_period=8)
+    rec = Recorder(Swimmer(p))
+    rec.mark_rotation()
+    with pytest.raises(ValueError, match="not available"):
+        rec.result().swimming_speed
+
+
+# ------------------------------------------------------------------ 6. types
+
+@pytest.mark.parametrize("call, match", [
+    (lambda s: s.advance("1"), "duration"),
+    (lambda s: s.advance(True), "duration"),
+    (lambda s: s.advance(1e-5, field="0.1"), "field"),
+    (lambda s: s.advance(1e-5, field=True), "field"),
+    (lambda s: s.advance(1e-5, direction=True), "direction"),
+    (lambda s: s.advance(1e-5, direction=1.0), "direction"),
+    (lambda s: s.advance(1e-5, direction="1"), "direction"),
+    (lambda s: s.run(cycles="2"), "cycles"),
+    (lambda s: s.run(cycles=2.0), "cycles"),
+    (lambda s: s.mean_velocity(window="1"), "window"),
+])
+def test_strings_and_booleans_are_not_numbers_in_the_swimmer_api(call, match):
+    sim = Swimmer(SwimmerParameters(nx=6, ny=1, steps_per_period=8))
+    with pytest.raises(ValueError, match=match):
+        call(sim)
+    assert sim.time == 0.0
+
+
+@pytest.mark.parametrize("name, value", [
+    ("length", "1e-4"), ("length", True), ("nx", True), ("nx", 4.0), ("nx", "4"),
+    ("field", np.bool_(True)), ("design", 1), ("mesh_grading", None),
+])
+def test_strings_and_booleans_are_not_numbers_in_the_parameters(name, value):
+    with pytest.raises(ValueError, match=name):
+        SwimmerParameters(**{name: value})
+
+
+def test_numpy_numbers_are_numbers():
+    p = SwimmerParameters(length=np.float64(1e-4), nx=np.int64(20))
+    assert type(p.length) is float and type(p.nx) is int
+    sim = Swimmer(SwimmerParameters(nx=6, ny=1, steps_per_period=8))
+    sim.advance(np.float64(1e-6), field=np.float32(0.1), direction=np.int8(1))
+    assert sim.time == 1e-6
+
+
+# --------------------------------------------------------------------- progress
+
+def test_eta_is_not_thrown_off_by_a_slow_first_step(monkeypatch):
+    import io
+
+    clock = [1000.0]
+    monkeypatch.setattr(cli.time, "perf_counter", lambda: clock[0])
+    bar = cli.Progress(100, stream=io.StringIO())
+    clock[0] += 60.0               # a cold start: the first step takes a minute
+    bar.update(1, 0.0)
+    for k in range(2, 12):
+        clock[0] += 0.5            # then half a second a step
+        bar.update(k, 0.0)
+    line = bar.line(11, 0.0)
+    eta = line.split("ETA ")[1].split(":")
+    seconds = int(eta[0]) * 3600 + int(eta[1]) * 60 + int(eta[2])
+    assert seconds == pytest.approx(89 * 0.5, abs=1)
