@@ -341,7 +341,7 @@ def test_a_step_from_the_wrong_time_is_refused(unzipped, md):
 
 @pytest.mark.parametrize("name, value, text", [
     ("nx", 0, "nx must be an integer >= 1, got 0"),
-    ("length", -1.0, "length must be finite and > 0, got -1.0"),
+    ("length", -1.0, "length must be in [1e-09, 1], got -1.0"),
     ("poisson_ratio", 0.7, "poisson_ratio must be in (-1, 0.5), got 0.7"),
     ("design", "tridirectional", "design must be one of"),
     ("magnetic_fraction", 0.75, "magnetic_fraction must be in (0, 0.5], got 0.75"),
