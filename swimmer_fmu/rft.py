@@ -106,10 +106,10 @@ _SIGMA_MAX = 40.0  # u = exp(-sigma) in (exp(-40), 1]: the neglected tail is < 1
 # --------------------------------------------------------------------------- checks
 
 def _finite(name, value):
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number or array, got {value!r}") from None
+    kind = np.asarray(value).dtype.kind
+    if kind not in "iuf":   # no strings, booleans or objects: numbers are numbers
+        raise ValueError(f"{name} must be a finite real number or array, got {value!r}")
+    a = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return a

@@ -65,11 +65,11 @@ _PAIR_CHUNK = 4096
 
 
 def _check_mu(mu):
-    try:
-        v = float(mu)
-    except (TypeError, ValueError):
+    if isinstance(mu, (bool, np.bool_)) or not isinstance(mu, (int, float, np.integer,
+                                                               np.floating)):
         raise ValueError(f"mu (viscosity) must be a positive finite number in Pa s, "
-                         f"got {mu!r}") from None
+                         f"got {mu!r}")
+    v = float(mu)
     if not np.isfinite(v) or v <= 0.0:
         raise ValueError(f"mu (viscosity) must be a positive finite number in Pa s "
                          f"(0 < mu < inf), got {mu!r}")

@@ -279,3 +279,29 @@ def test_eta_is_not_thrown_off_by_a_slow_first_step(monkeypatch):
     eta = line.split("ETA ")[1].split(":")
     seconds = int(eta[0]) * 3600 + int(eta[1]) * 60 + int(eta[2])
     assert seconds == pytest.approx(89 * 0.5, abs=1)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: __import__("swimmer_fmu.mesh").mesh.film_mesh("1e-4", 2e-5, 4, 1), "L"),
+    (lambda: __import__("swimmer_fmu.mesh").mesh.film_mesh(1e-4, True, 4, 1), "W"),
+    (lambda: __import__("swimmer_fmu.mesh").mesh.sphere_mesh("1", 1), "radius"),
+    (lambda: __import__("swimmer_fmu.rft").rft.first_order_speed("1", 1.0, 2e-5, 1e-4),
+     "omega"),
+    (lambda: __import__("swimmer_fmu.rft").rft.first_order_speed(True, 1.0, 2e-5, 1e-4),
+     "omega"),
+    (lambda: __import__("swimmer_fmu.rft").rft.power_law_speed("1", 1.0, 1.0, 2e-5, 1e-4),
+     "n"),
+    (lambda: _resistance("1e-3"), "mu"),
+    (lambda: _resistance(True), "mu"),
+])
+def test_strings_and_booleans_are_not_numbers_in_mesh_stokes_and_rft(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def _resistance(mu):
+    from swimmer_fmu.mesh import film_mesh
+    from swimmer_fmu.stokes import resistance_matrix
+
+    m = film_mesh(1e-4, 2e-5, 4, 1)
+    return resistance_matrix(m.nodes, m.triangles, mu)
