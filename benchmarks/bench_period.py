@@ -88,14 +88,18 @@ def child_time(design, nx, ny, path):
 
     import swimmer_fmu
     from swimmer_fmu import Swimmer
-    from swimmer_fmu.solver import SwimmerState
     warnings.simplefilter("ignore")
     p = _params(design, nx, ny)
     z = np.load(path)
     sim = Swimmer(p)
-    sim.set_state(SwimmerState(float(z["time"]), float(z["phase"]), float(z["field"]),
-                               int(z["direction"]), z["positions"], z["rotations"],
-                               z["velocity"]))
+    st = sim.get_state()           # this package's state type, filled with the saved values
+    st.time, st.phase, st.field = float(z["time"]), float(z["phase"]), float(z["field"])
+    st.direction = int(z["direction"])
+    st.positions, st.rotations = z["positions"].copy(), z["rotations"].copy()
+    st.velocity = z["velocity"].copy()
+    if hasattr(st, "track"):       # revisions that keep a centroid track in the state
+        st.track = np.array([[st.time, *(sim._weights @ st.positions)]])
+    sim.set_state(st)
     sim.advance(0.25 * p.period)                      # warm-up, not timed
     x0 = sim.centroid[0]
     t0 = time.perf_counter()

@@ -227,7 +227,7 @@ VARIABLES = (
              "mesh spacing along x and y; cosine refines toward the edges, where the "
              "fluid traction is singular", group="numerical", choices=MESH_GRADINGS,
              option="--grading"),
-    Variable("steps_per_period", int, 8, "1",
+    Variable("steps_per_period", int, 6, "1",
              "time steps per field period (>= 32 for production)", group="numerical",
              lower=4),
     Variable("newton_tol", float, 1e-8, "",

@@ -903,16 +903,9 @@ class Swimmer:
             spin = np.array([dphi / dt, 0.0, 0.0])
             frame = (np.cross(spin, X0) + (X0 - X0 @ Rx.T) / dt, spin)
         c0 = self._weights @ X0
-        if frame is None:
-            # predictor: the film turned rigidly with the field about its axis and
-            # moving on at its last velocity (exact for a periodic rigid rotation)
-            u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
-        else:
-            # predictor: the film turned with the field about the x-axis and moving
-            # on at the centroid's last velocity seen in the turning frame (taking
-            # the last step to be like this one): exact in a periodic state
-            drift = (c0 - c0 @ Rx.T) / dt + st.velocity @ Rx.T
-            u0 = X0 @ Rx.T + dt * (drift @ Rx.T) - X0
+        # predictor: the film turned rigidly with the field about its axis and
+        # moving on at its last velocity (exact for a periodic rigid rotation)
+        u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
         Qs = Rx[None] @ st.rotations
         out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:

@@ -24,7 +24,7 @@ def test_defaults_valid_and_paper_values():
     assert p.omega == pytest.approx(2 * math.pi * 100.0)
     assert p.magnetic_length == pytest.approx(5e-6)
     assert p.period == pytest.approx(0.01)
-    assert p.time_step == pytest.approx(0.01 / 8)
+    assert p.time_step == pytest.approx(0.01 / 6)
 
 
 def test_default_groups_are_the_papers_bidirectional_setting():
