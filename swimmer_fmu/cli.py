@@ -244,6 +244,9 @@ def build_parser():
                    help="print the parameters and groups as JSON (default: tables)")
     p.set_defaults(handler=_cmd_info)
     parser.subcommands["info"] = p
+
+    from .sweep import add_subparser as _add_sweep   # 'sweep' lives in sweep.py
+    parser.subcommands["sweep"] = _add_sweep(sub)
     return parser
 
 

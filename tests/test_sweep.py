@@ -1,0 +1,270 @@
+"""The sweep engine: spec validation, resume after a kill, failures, backends agree.
+
+The points are tiny (8 x 2 and 6 x 1 meshes, 16 steps per period, 2 periods:
+about half a second each) so that the whole file runs in well under a minute;
+the physics of the points is tested elsewhere (test_swimmer.py, test_paper.py).
+"""
+
+import csv
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from swimmer_fmu import SwimmerParameters, __version__
+from swimmer_fmu import sweep as sw
+from swimmer_fmu.cli import main
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+TINY = {"design": "unidirectional", "nx": 8, "ny": 2, "magnetic_fraction": 0.25,
+        "steps_per_period": 16}
+# Mn = 300 from rest with no step halving: Newton fails on the first step
+FAILING = {"fluid_number": 10, "magnetic_number": 300, "max_step_cuts": 0,
+           "max_newton_iterations": 2}
+SPEC = {"base": TINY,
+        "grid": {"fluid_number": [3, 10], "responsiveness": [0.5, 2]},
+        "points": [{"fluid_number": 10, "magnetic_number": 20, "nx": 6, "ny": 1}, FAILING],
+        "protocol": {"cycles": 2}}
+N_POINTS = 6
+FAILING_INDEX = 5
+
+
+def results_by_key(directory):
+    out = {}
+    for f in pathlib.Path(directory).glob("point-*.json"):
+        rec = json.loads(f.read_text())
+        out[rec["key"]] = rec
+    return out
+
+
+def physics(records):
+    """What must not depend on how the sweep was run: status, result, error message."""
+    return {k: (r["status"], r["result"], r["error"] and r["error"]["message"])
+            for k, r in records.items()}
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory):
+    d = tmp_path_factory.mktemp("one")
+    summary = sw.run_sweep(SPEC, d, workers=1)
+    return d, summary
+
+
+# ------------------------------------------------------------------- spec
+
+def test_spec_resolves_grid_then_points_with_dimensionless_groups():
+    s = sw.load_spec(SPEC)
+    assert len(s) == N_POINTS
+    assert [pt.where for pt in s.points] == [f"grid[{i}]" for i in range(4)] + \
+        ["points[0]", "points[1]"]
+    p = s.points[1].parameters          # Fn = 3, M* = 2 (product order: last axis fastest)
+    ref = SwimmerParameters.from_dimensionless(3, 6, 0.25, design="unidirectional",
+                                               nx=8, ny=2, steps_per_period=16)
+    assert p == ref
+    assert s.points[4].parameters.nx == 6            # a point overrides the base
+    assert s.points[0].protocol == {"twist_periods": 0.0, "cycles": 2, "direction": 1}
+    assert len({pt.key for pt in s.points}) == N_POINTS
+
+
+def test_later_level_replaces_the_keys_that_fix_the_same_quantity():
+    s = sw.load_spec({"base": dict(TINY, magnetic_number=5.0, frequency=50.0),
+                      "points": [{"responsiveness": 2.0}, {"fluid_number": 4.0}]})
+    a, b = (pt.parameters for pt in s.points)
+    # responsiveness replaces the base's magnetic_number; Fn from the base frequency
+    fn = SwimmerParameters(**TINY, frequency=50.0).fluid_number
+    assert a.fluid_number == pytest.approx(fn, rel=1e-12)
+    assert a.magnetic_number == pytest.approx(2.0 * fn, rel=1e-12)
+    # fluid_number replaces the base frequency; the base's Mn is kept
+    assert b.fluid_number == pytest.approx(4.0, rel=1e-12)
+    assert b.magnetic_number == pytest.approx(5.0, rel=1e-12)
+
+
+def test_bidirectional_default_protocol_twists_first():
+    s = sw.load_spec({"points": [{"design": "bidirectional"}]})
+    assert s.points[0].protocol["twist_periods"] == 2.0
+
+
+@pytest.mark.parametrize("spec, match", [
+    ({"base": {"nxx": 3}, "points": [{}]}, r"base: unknown key 'nxx'"),
+    ({"base": {"cycles": 3}, "points": [{}]}, r"base\.cycles: protocol keys belong"),
+    ({"base": TINY}, "neither 'grid' nor 'points'"),
+    ({"grid": {"fluid_number": 3}}, r"grid\.fluid_number must be a non-empty list"),
+    ({"grid": {"fluid_number": []}}, r"grid\.fluid_number must be a non-empty list"),
+    ({"grid": {"fluid_number": [1, -2]}}, r"grid\[1\]\.fluid_number must be a finite"),
+    ({"points": [{"fluid_number": 1, "frequency": 3.0}]}, r"points\[0\]: fluid_number .* "
+                                                          "frequency .* fix the same"),
+    ({"points": [{"nx": 2.5}]}, r"points\[0\]: nx must be an integer"),
+    ({"points": [{"design": "sideways"}]}, r"points\[0\]: design must be one of"),
+    ({"points": [{"cycles": 0}]}, r"points\[0\]\.cycles must be an integer >= 1, got 0"),
+    ({"points": [{"direction": 0}]}, r"points\[0\]\.direction must be -1 or 1, got 0"),
+    ({"points": [{}], "protocol": {"periods": 3}}, r"protocol: unknown key 'periods'"),
+    ({"points": [{}], "extra": 1}, r"unknown spec section 'extra'"),
+    ({"points": [{"nx": 20}, {}]}, r"points\[1\] has the same definition as points\[0\]"),
+])
+def test_bad_spec_names_the_key(spec, match):
+    with pytest.raises(sw.SpecError, match=match):
+        sw.load_spec(spec)
+
+
+def test_key_changes_with_parameters_protocol_and_version():
+    p = SwimmerParameters(**TINY)
+    proto = {"twist_periods": 0.0, "cycles": 2, "direction": 1}
+    k = sw.point_key(p, proto)
+    assert k == sw.point_key(SwimmerParameters(**TINY), dict(proto))
+    assert k != sw.point_key(p.replace(nx=10), proto)
+    assert k != sw.point_key(p, dict(proto, cycles=3))
+    assert k != sw.point_key(p, proto, version=__version__ + ".post1")
+
+
+def test_cli_bad_spec_exits_2_naming_the_key(tmp_path, capsys):
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"base": {"viscosityy": 1.0}, "points": [{}]}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert "unknown key 'viscosityy'" in capsys.readouterr().err
+    spec.write_text("{not json")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    assert main(["sweep", str(tmp_path / "missing.json"), "--out", str(tmp_path)]) == 2
+    assert not (tmp_path / "out").exists()               # nothing was run
+
+
+# ------------------------------------------------------------- running
+
+def test_failing_point_is_recorded_and_the_others_finish(one_worker):
+    d, summary = one_worker
+    assert summary.exit_code == 1
+    recs = summary.records
+    assert [r["status"] for r in recs] == ["ok"] * 5 + ["failed"]
+    err = recs[FAILING_INDEX]["error"]
+    assert err["type"] == "SwimmerConvergenceError"
+    assert "Newton did not converge" in err["message"]
+    for r in recs[:5]:
+        res = r["result"]
+        assert abs(res["normalized_speed"]) > 1e-3
+        assert len(res["period_speeds_m_s"]) == 2
+        assert res["theta_max_rad"] > 0.05
+        assert len(res["twist_x_m"]) == len(res["twist_theta_rad"]) > 2
+    with open(d / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["status"] for r in rows] == ["ok"] * 5 + ["failed"]
+    assert rows[FAILING_INDEX]["error"].startswith("SwimmerConvergenceError: Newton")
+    assert float(rows[0]["normalized_speed"]) == recs[0]["result"]["normalized_speed"]
+    # the swept keys are columns too
+    assert {"max_step_cuts", "fluid_number", "responsiveness"} <= set(rows[0])
+
+
+def test_records_are_atomic_json_with_definition(one_worker):
+    d, summary = one_worker
+    files = sorted(p.name for p in d.iterdir())
+    assert files == sorted([pt.filename for pt in summary.sweep.points]
+                           + ["results.csv", "spec.json"])      # no temporary files left
+    rec = json.loads((d / summary.sweep.points[1].filename).read_text())
+    assert rec["definition"] == {"fluid_number": 3, "responsiveness": 2}
+    assert rec["version"] == __version__
+    assert rec["groups"]["responsiveness"] == pytest.approx(2.0, rel=1e-12)
+    assert rec["wall_time_s"] > 0
+
+
+def test_two_workers_give_identical_results(one_worker, tmp_path):
+    d1, _ = one_worker
+    summary = sw.run_sweep(SPEC, tmp_path, workers=2)
+    assert summary.exit_code == 1
+    assert physics(results_by_key(tmp_path)) == physics(results_by_key(d1))
+    workers = {r["worker"] for r in summary.records}
+    assert len(workers) == 2        # both worker processes took points
+
+
+def test_dask_local_cluster_gives_the_process_pool_results(one_worker, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    d1, _ = one_worker
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        summary = sw.run_sweep(SPEC, tmp_path, scheduler=cluster.scheduler_address)
+    assert summary.exit_code == 1
+    assert physics(results_by_key(tmp_path)) == physics(results_by_key(d1))
+
+
+def test_resume_after_kill_recomputes_nothing(one_worker, tmp_path):
+    """Kill the command-line sweep (its whole process group, SIGKILL) as soon as the
+    first point is written, run it again: the finished points are kept as they are,
+    only the others run, and the results equal the uninterrupted sweep's."""
+    d1, _ = one_worker
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(SPEC))
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "swimmer_fmu", "sweep", str(spec), "--out",
+                             str(out), "--workers", "1", "--quiet"], cwd=ROOT, env=env,
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    try:
+        while not list(out.glob("point-*.json")):
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "no point finished within 120 s"
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    time.sleep(0.2)
+    before = {f.name: (f.read_bytes(), f.stat().st_mtime_ns) for f in out.glob("point-*.json")}
+    assert 1 <= len(before) < N_POINTS, sorted(before)
+    assert not (out / "results.csv").exists()        # killed before the end indeed
+
+    summary = sw.run_sweep(spec, out, workers=1)
+    assert len(summary.skipped) == len(before)
+    assert len(summary.computed) == N_POINTS - len(before)
+    assert not set(summary.computed) & {n[6:-5] for n in before}
+    for name, (data, mtime) in before.items():     # untouched
+        f = out / name
+        assert f.read_bytes() == data and f.stat().st_mtime_ns == mtime
+    assert physics(results_by_key(out)) == physics(results_by_key(d1))
+    # and once more: nothing left to do
+    again = sw.run_sweep(spec, out, workers=1)
+    assert again.computed == [] and len(again.skipped) == N_POINTS
+    assert again.exit_code == 1                       # the failed point stays failed
+
+
+def test_changed_point_is_not_mistaken_for_a_finished_one(one_worker, tmp_path):
+    d1, first = one_worker
+    import shutil
+
+    for pt in first.sweep.points:
+        shutil.copy(d1 / pt.filename, tmp_path / pt.filename)
+    # a record whose stored definition was altered is not accepted as finished
+    f = tmp_path / first.sweep.points[0].filename
+    rec = json.loads(f.read_text())
+    rec["parameters"]["nx"] = 9
+    f.write_text(json.dumps(rec))
+    changed = dict(SPEC, points=[{"fluid_number": 10, "magnetic_number": 20, "nx": 6,
+                                  "ny": 1, "cycles": 1}, FAILING])
+    summary = sw.run_sweep(changed, tmp_path, workers=1, retry_failed=True)
+    assert summary.computed == [first.sweep.points[0].key, summary.sweep.points[4].key,
+                                summary.sweep.points[FAILING_INDEX].key]
+    assert summary.stale == [first.sweep.points[4].filename]    # the old points[0]
+    assert len(summary.records[4]["result"]["period_speeds_m_s"]) == 1
+    assert summary.records[0]["result"] == first.records[0]["result"]
+
+
+def test_cli_sweep_runs_and_reports(tmp_path, capsys):
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"base": dict(TINY, nx=6, ny=1), "points": [{}, FAILING]}))
+    code = main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1"])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "2 points: 1 ok, 1 failed" in cap.out
+    assert "failed: point 1 (points[1]" in cap.out
+    assert "1 failed" in cap.err and "ETA" in cap.err
+    spec.write_text(json.dumps({"base": dict(TINY, nx=6, ny=1), "points": [{}]}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    cap = capsys.readouterr()
+    assert "0 computed now, 1 skipped" in cap.out
+    assert "1 point file(s)" in cap.out and cap.err == ""
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
