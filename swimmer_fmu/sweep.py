@@ -13,7 +13,7 @@ direction). :func:`load_spec` builds it from a JSON-like spec::
 extra points (``grid`` or ``points`` may be absent, not both), ``protocol`` the run
 defaults. A key is a :class:`SwimmerParameters` field, one of the dimensionless
 groups ``fluid_number`` (Fn), ``magnetic_number`` (Mn), ``responsiveness`` (M* =
-Mn / Fn), or a protocol key (``twist_periods``, ``cycles``, ``direction``; in
+Mn / Fn), or a protocol key (``twist_periods``, ``ramp``, ``cycles``, ``direction``; in
 ``protocol``, ``grid`` and ``points``). Later levels win (base < grid < point), and
 a key replaces the lower levels' keys that fix the same quantity:
 ``frequency`` / ``fluid_number`` and ``magnetization`` / ``magnetic_number`` /
@@ -60,7 +60,7 @@ __all__ = ["SpecError", "SweepPoint", "Sweep", "SweepStatus", "SweepSummary",
 
 PARAMETER_KEYS = tuple(f.name for f in dataclasses.fields(SwimmerParameters))
 DIMENSIONLESS_KEYS = ("fluid_number", "magnetic_number", "responsiveness")
-PROTOCOL_KEYS = ("twist_periods", "cycles", "direction")
+PROTOCOL_KEYS = ("twist_periods", "ramp", "cycles", "direction")
 SPEC_SECTIONS = ("base", "grid", "points", "protocol")
 RECORD_FORMAT = "chiral-swimmer sweep point 1"
 
@@ -69,7 +69,7 @@ _EXCLUSIVE = ({"frequency", "fluid_number"},
               {"magnetization", "magnetic_number", "responsiveness"})
 _ALLOWED_TEXT = ("SwimmerParameters fields (" + ", ".join(PARAMETER_KEYS) + "), the groups "
                  "fluid_number, magnetic_number, responsiveness and the protocol keys "
-                 "twist_periods, cycles, direction")
+                 + ", ".join(PROTOCOL_KEYS))
 
 
 class SpecError(ValueError):
@@ -94,7 +94,9 @@ class SweepPoint:
     parameters : SwimmerParameters
     protocol : dict
         ``twist_periods`` (float, field periods of static field before rotating),
-        ``cycles`` (int, rotating periods), ``direction`` (-1 or +1).
+        ``ramp`` (int, 0: the field is on at once; n: it is raised to B in n equal
+        increments over the first static period), ``cycles`` (int, rotating
+        periods), ``direction`` (-1 or +1).
     key : str
         16 hex digits: hash of the parameters, the protocol and the package version.
     """
@@ -178,7 +180,14 @@ def _resolve_protocol(proto, design, where):
     direction = proto.get("direction", 1)
     if isinstance(direction, bool) or direction not in (-1, 1):
         raise SpecError(f"{where}.direction must be -1 or 1, got {direction!r}")
-    return {"twist_periods": twist, "cycles": int(cycles), "direction": int(direction)}
+    ramp = proto.get("ramp", 0)
+    if isinstance(ramp, bool) or not isinstance(ramp, int) or ramp < 0:
+        raise SpecError(f"{where}.ramp must be an integer >= 0, got {ramp!r}")
+    if ramp and twist == 0:
+        raise SpecError(f"{where}.ramp = {ramp} raises the static field in steps, but "
+                        "twist_periods = 0 (no static stage); give twist_periods > 0")
+    return {"twist_periods": twist, "ramp": int(ramp), "cycles": int(cycles),
+            "direction": int(direction)}
 
 
 def _resolve_parameters(merged, where):
@@ -348,8 +357,17 @@ def run_point(payload):
             proto = payload["protocol"]
             sim = Swimmer(p)
             period = sim.dt * p.steps_per_period      # nominal period (also if static)
-            if proto["twist_periods"] > 0:
-                sim.advance(proto["twist_periods"] * period, direction=0)
+            static = proto["twist_periods"] * period
+            if proto["ramp"]:
+                # raise the field to B in equal increments over the first period of
+                # the static stage (a field switched on at once can defeat Newton)
+                first = min(1.0, proto["twist_periods"]) * period
+                for i in range(1, proto["ramp"] + 1):
+                    sim.advance(first / proto["ramp"], field=p.field * i / proto["ramp"],
+                                direction=0)
+                static -= first
+            if static > 0:
+                sim.advance(static, field=p.field, direction=0)
             out = sim.run(cycles=proto["cycles"], direction=proto["direction"])
             scale = p.speed_scale
             speeds = np.asarray(out.period_speeds, float)
@@ -504,6 +522,7 @@ class SweepSummary:
     skipped: list = dc_field(default_factory=list)
     stale: list = dc_field(default_factory=list)
     interrupted: bool = False
+    name: str = "results"
 
     @property
     def failed(self):
@@ -574,7 +593,7 @@ def _annotate(record, point):
 
 
 def run_sweep(sweep, directory, *, workers=None, scheduler=None, retry_failed=False,
-              progress=None):
+              progress=None, name="results"):
     """Run the unfinished points of ``sweep``, writing one JSON per point into ``directory``.
 
     Parameters
@@ -583,7 +602,7 @@ def run_sweep(sweep, directory, *, workers=None, scheduler=None, retry_failed=Fa
         A :class:`Sweep`, or a spec for :func:`load_spec`.
     directory : str or os.PathLike
         Results directory (created). Point files ``point-<key>.json``, the spec
-        as ``spec.json`` and the table ``results.csv`` go there.
+        as ``results.spec.json`` and the table ``results.csv`` go there.
     workers : int, optional
         Local worker processes (>= 1; default: the CPUs available, at most the
         number of points to run). Not allowed with ``scheduler``.
@@ -594,6 +613,11 @@ def run_sweep(sweep, directory, *, workers=None, scheduler=None, retry_failed=Fa
         Run the points recorded as failed again (default False: they are kept).
     progress : callable, optional
         Called as ``progress(SweepStatus)`` at the start and after each point.
+    name : str
+        Base name of the table and the spec copy: ``<name>.csv`` and
+        ``<name>.spec.json`` (default ``results``: ``results.csv``,
+        ``results.spec.json``). Several sweeps can share one directory (and
+        each other's finished points) under different names.
 
     Returns
     -------
@@ -619,7 +643,10 @@ def run_sweep(sweep, directory, *, workers=None, scheduler=None, retry_failed=Fa
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     directory = os.fspath(directory)
     os.makedirs(directory, exist_ok=True)
-    _atomic_write(os.path.join(directory, "spec.json"), json.dumps(sweep.spec, indent=2) + "\n")
+    if not isinstance(name, str) or not name or os.sep in name:
+        raise ValueError(f"name must be a non-empty file name without {os.sep!r}, got {name!r}")
+    _atomic_write(os.path.join(directory, f"{name}.spec.json"),
+                  json.dumps(sweep.spec, indent=2) + "\n")
 
     records, todo, skipped = [], [], []
     for pt in sweep.points:
@@ -633,7 +660,8 @@ def run_sweep(sweep, directory, *, workers=None, scheduler=None, retry_failed=Fa
     keys = {pt.filename for pt in sweep.points}
     stale = sorted(f for f in os.listdir(directory)
                    if f.startswith("point-") and f.endswith(".json") and f not in keys)
-    summary = SweepSummary(sweep, directory, records, skipped=skipped, stale=stale)
+    summary = SweepSummary(sweep, directory, records, skipped=skipped, stale=stale,
+                           name=name)
     status = SweepStatus(total=len(sweep), skipped=len(skipped),
                          failed=sum(r is not None and r["status"] != "ok" for r in records))
     t0 = time.perf_counter()
@@ -780,13 +808,13 @@ def results_table(summary):
 
 
 def write_results_csv(summary):
-    """Write ``DIR/results.csv`` atomically; returns its path."""
+    """Write ``DIR/<name>.csv`` (default ``results.csv``) atomically; returns its path."""
     header, rows = results_table(summary)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
     w.writerows(rows)
-    path = os.path.join(summary.directory, "results.csv")
+    path = os.path.join(summary.directory, f"{summary.name}.csv")
     _atomic_write(path, buf.getvalue())
     return path
 
@@ -873,9 +901,10 @@ SPEC.json:
    "points": [{"fluid_number": 3, "magnetic_number": 3}],
    "protocol": {"twist_periods": 0, "cycles": 3, "direction": 1}}
 base: parameter defaults; grid: axes whose product is swept; points: extra points (one of
-grid / points may be absent); protocol: static-field periods before the field rotates
-(default 2 bidirectional, 0 unidirectional), rotating periods (default 3), direction
-(default 1). Keys: any SwimmerParameters field (SI units, as 'python -m swimmer_fmu info'
+grid / points may be absent); protocol: twist_periods, static-field periods before the
+field rotates (default 2 bidirectional, 0 unidirectional); ramp, raise the static field
+in N equal increments over its first period (default 0: on at once; use ~16 for large
+Mn); cycles, rotating periods (default 3); direction (default 1). Keys: any SwimmerParameters field (SI units, as 'python -m swimmer_fmu info'
 lists them), fluid_number, magnetic_number, responsiveness (M* = Mn/Fn), and the protocol
 keys (also per grid axis or point). See docs/sweep.md."""
 

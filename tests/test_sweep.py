@@ -68,7 +68,8 @@ def test_spec_resolves_grid_then_points_with_dimensionless_groups():
                                                nx=8, ny=2, steps_per_period=16)
     assert p == ref
     assert s.points[4].parameters.nx == 6            # a point overrides the base
-    assert s.points[0].protocol == {"twist_periods": 0.0, "cycles": 2, "direction": 1}
+    assert s.points[0].protocol == {"twist_periods": 0.0, "ramp": 0, "cycles": 2,
+                                    "direction": 1}
     assert len({pt.key for pt in s.points}) == N_POINTS
 
 
@@ -104,6 +105,8 @@ def test_bidirectional_default_protocol_twists_first():
     ({"points": [{"cycles": 0}]}, r"points\[0\]\.cycles must be an integer >= 1, got 0"),
     ({"points": [{"direction": 0}]}, r"points\[0\]\.direction must be -1 or 1, got 0"),
     ({"points": [{}], "protocol": {"periods": 3}}, r"protocol: unknown key 'periods'"),
+    ({"points": [{"ramp": -1}]}, r"points\[0\]\.ramp must be an integer >= 0, got -1"),
+    ({"points": [{"ramp": 4}], "base": TINY}, r"points\[0\]\.ramp = 4 .* twist_periods = 0"),
     ({"points": [{}], "extra": 1}, r"unknown spec section 'extra'"),
     ({"points": [{"nx": 20}, {}]}, r"points\[1\] has the same definition as points\[0\]"),
 ])
@@ -114,7 +117,7 @@ def test_bad_spec_names_the_key(spec, match):
 
 def test_key_changes_with_parameters_protocol_and_version():
     p = SwimmerParameters(**TINY)
-    proto = {"twist_periods": 0.0, "cycles": 2, "direction": 1}
+    proto = {"twist_periods": 0.0, "ramp": 0, "cycles": 2, "direction": 1}
     k = sw.point_key(p, proto)
     assert k == sw.point_key(SwimmerParameters(**TINY), dict(proto))
     assert k != sw.point_key(p.replace(nx=10), proto)
@@ -163,7 +166,7 @@ def test_records_are_atomic_json_with_definition(one_worker):
     d, summary = one_worker
     files = sorted(p.name for p in d.iterdir())
     assert files == sorted([pt.filename for pt in summary.sweep.points]
-                           + ["results.csv", "spec.json"])      # no temporary files left
+                           + ["results.csv", "results.spec.json"])      # no temporary files left
     rec = json.loads((d / summary.sweep.points[1].filename).read_text())
     assert rec["definition"] == {"fluid_number": 3, "responsiveness": 2}
     assert rec["version"] == __version__
