@@ -17,6 +17,7 @@ figure    content
 6b        bidirectional: U against Fn at Mn = 300 Fn; twist profiles theta(x/L)
 7         both designs at full responsiveness: U* against Fn; U* against theta_max
 10        RFT: U(n) / U(n = 1) for the power-law twist theta_max (x/L)^n
+mesh      quick against full settings on the curves of 3b and 6a (runs both)
 ========  ===============================================================
 
 ``--quick`` uses the cosine 10 x 2 mesh, 16 steps per period and fewer points
@@ -137,7 +138,7 @@ def _fig3a(quick):
     mesh = _mesh(quick)
     fields = (0.005, 0.01) if quick else (0.005, 0.01, 0.02)
     freqs = ((250, 500, 1000, 2000, 4000) if quick else
-             (250, 354, 500, 707, 1000, 1414, 2000, 2828, 4000, 5657, 8000))
+             (250, 500, 707, 1000, 1414, 2000, 4000, 8000))
     series = [Series(f"B = {1e3 * b:g} mT",
                      [_uni(mesh, magnetization=FIG3A_MAGNETIZATION, field=b, frequency=f)
                       for f in freqs], x=_omega, y=lambda r: abs(r["result"]
@@ -178,8 +179,7 @@ def _fig4b(quick):
     mesh = _mesh(quick)
     fns = (1, 3, 10, 30) if quick else (1, 2, 3, 5, 10, 20, 30, 50)
     pts = [_uni(mesh, fluid_number=fn, responsiveness=1) for fn in fns]
-    fractions = (0.1, 0.25, 0.5, 0.75, 1.0) if quick else (0.05, 0.1, 0.2, 0.3, 0.4, 0.5,
-                                                          0.6, 0.7, 0.8, 0.9, 1.0)
+    fractions = (0.1, 0.25, 0.5, 0.75, 1.0) if quick else (0.05, 0.1, 0.25, 0.5, 0.75, 1.0)
     # fixed M and B: Mn grows with L0; Fn = 10, M* = 1 at L0/L = 0.1
     frac_pts = [_uni(mesh, fluid_number=10, magnetic_number=100 * f, magnetic_fraction=f)
                 for f in fractions]
@@ -198,9 +198,8 @@ def _fig4b(quick):
 
 def _fig6a(quick):
     mesh = _mesh(quick)
-    ms = (1, 10, 30, 100, 300, 1000) if quick else (1, 3, 10, 30, 100, 200, 300, 600, 1000, 3000)
-    fractions = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5) if quick else (0.05, 0.1, 0.15, 0.2, 0.25, 0.3,
-                                                              0.35, 0.4, 0.45, 0.5)
+    ms = (1, 10, 30, 100, 300, 1000) if quick else (1, 3, 10, 30, 100, 300, 1000)
+    fractions = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
     return ("Bidirectional film: U* against M* and against L0/L",
             [Panel("(a) L0/L = 0.05", "M* = Mn / Fn", "|U*|",
                    [Series(f"Fn = {fn:g}", [_bi(mesh, fluid_number=fn, responsiveness=m)
@@ -217,7 +216,7 @@ def _fig6a(quick):
 
 def _fig6b(quick):
     mesh = _mesh(quick)
-    fns = (0.3, 1, 3, 10, 30) if quick else (0.3, 1, 2, 3, 5, 10, 20, 30, 50, 100)
+    fns = (0.3, 1, 3, 10, 30) if quick else (0.3, 1, 3, 10, 30, 100)
     pts = [_bi(mesh, fluid_number=fn, responsiveness=300) for fn in fns]
     # U in units of the speed scale at Fn = 1 (omega_1 W^2 / L): U / U_1 = U* Fn
     profiles = [Series(f"Fn = {fn:g}", [p], profile=True, style="-")
@@ -235,7 +234,7 @@ def _fig6b(quick):
 
 def _fig7(quick):
     mesh = _mesh(quick)
-    fns = (1, 3, 10, 30) if quick else (1, 2, 3, 5, 10, 20, 30, 50)
+    fns = (1, 3, 10, 30)
     uni = [_uni(mesh, fluid_number=fn, responsiveness=1) for fn in fns]   # fig. 4b's points
     bi = [_bi(mesh, fluid_number=fn, responsiveness=300) for fn in fns]   # fig. 6b's points
     star = lambda r: abs(r["result"]["normalized_speed"])  # noqa: E731
@@ -270,8 +269,36 @@ def _fig10(quick):
             [Panel("(10) U(n) / U(1)", "n", "U / U(n = 1)", series)])
 
 
+def _figmesh(quick):
+    """Quick against full mesh on the curves of figs. 3b (Fn = 10) and 6a (both panels)."""
+    star = lambda r: abs(r["result"]["normalized_speed"])  # noqa: E731
+    panels = []
+    uni_ms = (0.1, 0.25, 0.5, 1, 2, 5, 10)
+    bi_ms = (1, 10, 30, 100, 300, 1000)
+    fractions = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+    for q, style in ((True, "o--"), (False, "s-")):
+        mesh = _mesh(q)
+        lab = _mesh_text(q)
+        panels.append((
+            Series(lab, [_uni(mesh, fluid_number=10, responsiveness=m) for m in uni_ms],
+                   x=_g("responsiveness"), y=star, style=style),
+            Series(lab, [_bi(mesh, fluid_number=1, responsiveness=m) for m in bi_ms],
+                   x=_g("responsiveness"), y=star, style=style),
+            Series(lab, [_bi(mesh, fluid_number=1, responsiveness=300, magnetic_fraction=f)
+                         for f in fractions], x=_g("magnetic_fraction"), y=star,
+                   style=style)))
+    quick_s, full_s = panels
+    return ("Mesh and time step: quick against full settings on figs. 3b and 6a",
+            [Panel("fig. 3b: unidirectional, Fn = 10", "M*", "|U*|",
+                   [quick_s[0], full_s[0]], xscale="log"),
+             Panel("fig. 6a: bidirectional, Fn = 1", "M*", "|U*|", [quick_s[1], full_s[1]],
+                   xscale="log"),
+             Panel("fig. 6a: bidirectional, Mn = 300 Fn", "L0 / L", "|U*|",
+                   [quick_s[2], full_s[2]])])
+
+
 FIGURES = {"3a": _fig3a, "3b": _fig3b, "4a": _fig4a, "4b": _fig4b, "6a": _fig6a,
-           "6b": _fig6b, "7": _fig7, "10": _fig10}
+           "6b": _fig6b, "7": _fig7, "10": _fig10, "mesh": _figmesh}
 
 
 # ------------------------------------------------------------------ running
@@ -369,7 +396,7 @@ def _draw(data, path):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     mode = "quick: " if data.quick else ""
-    mesh = "" if data.name == "10" else f" [{mode}{_mesh_text(data.quick)}]"
+    mesh = "" if data.name in ("10", "mesh") else f" [{mode}{_mesh_text(data.quick)}]"
     fig.suptitle(f"Fig. {data.name}: {data.title}{mesh}", fontsize=10)
     fig.savefig(path, dpi=110)
 
@@ -410,7 +437,8 @@ def main(argv=None):
                     "fig<FIGURE>_quick.*).",
         epilog="figures: 3a U vs omega, B; 3b U* vs M*; 4a theta_max vs Mn; 4b theta_max, U "
                "vs Fn at M* = 1 and U vs L0/L; 6a bidirectional U* vs M* and L0/L; 6b U vs "
-               "Fn and twist profiles; 7 both designs vs Fn and twist; 10 RFT U(n)/U(1).\n"
+               "Fn and twist profiles; 7 both designs vs Fn and twist; 10 RFT U(n)/U(1); mesh: "
+               "quick against full settings on 3b and 6a.\n"
                "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error.")
     ap.add_argument("figure", choices=list(FIGURES) + ["all"],
                     help="figure to make, or all of them (no default)")
