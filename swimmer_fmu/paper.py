@@ -216,19 +216,20 @@ def _fig6a(quick):
 
 def _fig6b(quick):
     mesh = _mesh(quick)
-    fns = (0.3, 1, 3, 10, 30) if quick else (0.3, 1, 3, 10, 30, 100)
+    fns = (0.03, 0.1, 0.3, 1, 3, 10, 30) if quick else (0.01, 0.03, 0.1, 0.3, 1, 3, 10, 30,
+                                                         100)
     pts = [_bi(mesh, fluid_number=fn, responsiveness=300) for fn in fns]
     # U in units of the speed scale at Fn = 1 (omega_1 W^2 / L): U / U_1 = U* Fn
     profiles = [Series(f"Fn = {fn:g}", [p], profile=True, style="-")
-                for fn, p in zip(fns, pts)]
+                for fn, p in zip(fns, pts) if fn >= 0.1]
     return ("Bidirectional film (L0/L = 0.05, Mn = 300 Fn): speed and twist against Fn",
-            [Panel("(b) speed", "Fn", "|U| / (omega(Fn=1) W^2 / L) = |U*| Fn",
+            [Panel("(b) normalized speed", "Fn", "|U*|",
+                   [Series("Mn = 300 Fn", pts, x=_g("fluid_number"),
+                           y=lambda r: abs(r["result"]["normalized_speed"]))], xscale="log"),
+             Panel("(b) speed", "Fn", "|U| / (omega(Fn=1) W^2 / L) = |U*| Fn",
                    [Series("Mn = 300 Fn", pts, x=_g("fluid_number"),
                            y=lambda r: abs(r["result"]["normalized_speed"])
                            * r["groups"]["fluid_number"])], xscale="log", yscale="log"),
-             Panel("(b) normalized speed", "Fn", "|U*|",
-                   [Series("Mn = 300 Fn", pts, x=_g("fluid_number"),
-                           y=lambda r: abs(r["result"]["normalized_speed"]))], xscale="log"),
              Panel("twist profile at the end of the run", "x / L", "theta (deg)", profiles)])
 
 

@@ -857,7 +857,7 @@ class SweepProgress:
         bar = "#" * int(round(frac * n))
         return (f"[{bar:<{n}}] {finished}/{s.total} points done"
                 f" ({s.skipped} skipped: already done), {s.failed} failed, "
-                f"{s.running} running  elapsed {_hms(s.elapsed)}  ETA {_hms(s.eta)}")
+                f"{s.running} in flight  elapsed {_hms(s.elapsed)}  ETA {_hms(s.eta)}")
 
     def __call__(self, s):
         if not self.enabled:
