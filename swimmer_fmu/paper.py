@@ -380,8 +380,11 @@ def _draw(data, path):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    import textwrap
+
     n = len(data.panels)
-    fig = Figure(figsize=(5.0 * n, 4.2), layout="constrained")
+    width = 5.0 * n + (1.0 if n == 1 else 0.0)
+    fig = Figure(figsize=(width, 4.4), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, n, squeeze=False)[0]
     for ax, panel in zip(axes, data.panels):
@@ -398,7 +401,8 @@ def _draw(data, path):
         ax.legend(fontsize=8)
     mode = "quick: " if data.quick else ""
     mesh = "" if data.name in ("10", "mesh") else f" [{mode}{_mesh_text(data.quick)}]"
-    fig.suptitle(f"Fig. {data.name}: {data.title}{mesh}", fontsize=10)
+    fig.suptitle(textwrap.fill(f"Fig. {data.name}: {data.title}{mesh}", int(12 * width)),
+                 fontsize=10)
     fig.savefig(path, dpi=110)
 
 
