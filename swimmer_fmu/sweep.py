@@ -721,7 +721,7 @@ def _drive(backend, todo, summary, status, report):
         summary.computed.append(pt.key)
         status.done += 1
         status.failed += rec["status"] != "ok"
-        status.running = len(inflight)
+        status.running = min(len(inflight) + len(queue), backend.capacity)  # refilled next
         report(rec)
 
     while queue or inflight:
