@@ -238,6 +238,12 @@ def _fig7(quick):
     fns = (1, 3, 10, 30)
     uni = [_uni(mesh, fluid_number=fn, responsiveness=1) for fn in fns]   # fig. 4b's points
     bi = [_bi(mesh, fluid_number=fn, responsiveness=300) for fn in fns]   # fig. 6b's points
+    # the twist-speed relation of a film turning with the field: the synchronous points
+    # of fig. 3b (M* >= 0.5; below, the field slips past the magnetic end) and the
+    # L0/L = 0.05 points of fig. 6a
+    more_uni = [pt for s in _fig3b(quick)[1][0].series for pt in s.points
+                if pt["responsiveness"] >= 0.5]
+    more_bi = [pt for s in _fig6a(quick)[1][0].series for pt in s.points]
     star = lambda r: abs(r["result"]["normalized_speed"])  # noqa: E731
     th = _deg("theta_max_mean_rad")
     rft_x = [0.0, 200.0]
@@ -251,6 +257,10 @@ def _fig7(quick):
              Panel("U* against the twist", "theta_max (deg)", "|U*|",
                    [Series("unidirectional, M* = 1", uni, x=th, y=star, style="o"),
                     Series("bidirectional, M* = 300", bi, x=th, y=star, style="s"),
+                    Series("unidirectional, fig. 3b, M* >= 0.5", more_uni, x=th, y=star,
+                           style="."),
+                    Series("bidirectional, fig. 6a, L0/L = 0.05", more_bi, x=th, y=star,
+                           style="x"),
                     Series("RFT eq. 3.1, C_dh/C_dL = 2: U* = theta/12", data=(rft_x, rft_y),
                            style="k--")])])
 
