@@ -458,9 +458,9 @@ class _DaskBackend:
         self._d = distributed
         try:
             self.client = distributed.Client(address, timeout=timeout, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except Exception as exc:   # unreachable (OSError), malformed address (ValueError)
             raise RuntimeError(f"cannot connect to the Dask scheduler at {address!r}: "
-                               f"{exc}") from None
+                               f"{type(exc).__name__}: {exc}") from None
         self.workers = sum(self.client.nthreads().values())
         self.capacity = math.inf          # the scheduler balances; let elastic clusters grow
 
