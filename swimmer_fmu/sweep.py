@@ -735,9 +735,15 @@ def _drive(backend, todo, summary, status, report):
                 record = fut.result()
             except Exception as exc:
                 if backend.is_crash(exc):
-                    # a worker process died (killed, out of memory, crashed): every
-                    # point then in flight is suspect; retry each once, then record it
-                    lost = [pt] + list(inflight.values())
+                    # a worker process died (killed, out of memory, crashed): keep what
+                    # had finished; every point then still running is suspect: retry
+                    # each once, record it as failed the second time
+                    lost = [pt]
+                    for other, q in list(inflight.items()):
+                        if other.done() and other.exception() is None:
+                            finish(q, other.result())
+                        else:
+                            lost.append(q)
                     inflight.clear()
                     backend.restart()
                     for q in lost:

@@ -271,3 +271,51 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
     assert "1 point file(s)" in cap.out and cap.err == ""
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
     assert "--workers" in capsys.readouterr().err
+
+
+def test_worker_crash_retries_once_then_records_the_point(tmp_path):
+    """The crash path of the engine, with a stand-in backend (no processes): a point
+    whose worker dies every time is recorded as failed after its second crash; the
+    points that finished meanwhile keep their results, the others run again."""
+    import concurrent.futures as cf
+    from concurrent.futures.process import BrokenProcessPool
+
+    sweep = sw.load_spec({"base": TINY, "points": [{"nx": n} for n in (4, 5, 6, 7)]})
+    bad = sweep.points[1].key
+
+    class Backend:
+        capacity = 2
+        restarts = 0
+
+        def submit(self, payload):
+            fut = cf.Future()
+            if payload["key"] == bad:
+                fut.set_exception(BrokenProcessPool("a child process terminated abruptly"))
+            else:
+                fut.set_result({"format": sw.RECORD_FORMAT, "key": payload["key"],
+                                "status": "ok", "parameters": payload["parameters"],
+                                "protocol": payload["protocol"], "version": payload["version"],
+                                "result": {"normalized_speed": 0.1}, "error": None,
+                                "worker": "fake", "warnings": [], "wall_time_s": 0.0})
+            return fut
+
+        def wait(self, futures):
+            return cf.wait(futures, return_when=cf.FIRST_COMPLETED)[0]
+
+        def is_crash(self, exc):
+            return isinstance(exc, BrokenProcessPool)
+
+        def restart(self):
+            self.restarts += 1
+
+    backend = Backend()
+    summary = sw.SweepSummary(sweep, str(tmp_path), [None] * len(sweep))
+    status = sw.SweepStatus(total=len(sweep))
+    sw._drive(backend, list(sweep.points), summary, status, lambda last=None: None)
+    assert backend.restarts == 2
+    assert [r["status"] for r in summary.records] == ["ok", "failed", "ok", "ok"]
+    assert summary.records[1]["error"]["type"] == "WorkerDied"
+    assert sorted(summary.computed) == sorted(pt.key for pt in sweep.points)
+    assert len(summary.computed) == 4                   # each point written once
+    on_disk = results_by_key(tmp_path)
+    assert on_disk[bad]["status"] == "failed" and len(on_disk) == 4
