@@ -17,7 +17,8 @@ figure    content
 6b        bidirectional: U against Fn at Mn = 300 Fn; twist profiles theta(x/L)
 7         both designs at full responsiveness: U* against Fn; U* against theta_max
 10        RFT: U(n) / U(n = 1) for the power-law twist theta_max (x/L)^n
-mesh      quick against full settings on the curves of 3b and 6a (runs both)
+mesh      quick against full settings on the curves of 3b and 6a (runs both), and
+          two 40 x 8 points on the L0/L curve of 6a (about 10 min of run time each)
 ========  ===============================================================
 
 ``--quick`` uses the cosine 10 x 2 mesh, 16 steps per period and fewer points
@@ -299,13 +300,17 @@ def _figmesh(quick):
                          for f in fractions], x=_g("magnetic_fraction"), y=star,
                    style=style)))
     quick_s, full_s = panels
+    fine = Series("cosine 40x8, 32 steps/period",
+                  [_bi({"nx": 40, "ny": 8, "steps_per_period": 32}, fluid_number=1,
+                       responsiveness=300, magnetic_fraction=f) for f in (0.3, 0.5)],
+                  x=_g("magnetic_fraction"), y=star, style="D")
     return ("Mesh and time step: quick against full settings on figs. 3b and 6a",
             [Panel("fig. 3b: unidirectional, Fn = 10", "M*", "|U*|",
                    [quick_s[0], full_s[0]], xscale="log"),
              Panel("fig. 6a: bidirectional, Fn = 1", "M*", "|U*|", [quick_s[1], full_s[1]],
                    xscale="log"),
              Panel("fig. 6a: bidirectional, Mn = 300 Fn", "L0 / L", "|U*|",
-                   [quick_s[2], full_s[2]])])
+                   [quick_s[2], full_s[2], fine])])
 
 
 FIGURES = {"3a": _fig3a, "3b": _fig3b, "4a": _fig4a, "4b": _fig4b, "6a": _fig6a,
