@@ -8,10 +8,12 @@ results.csv included), in the same run of this script, and prints
 
     speed-up = wall time on 1 worker / wall time on 2 workers
 
-(target on a 2-core machine: >= 1.7), the summed per-point times (the work),
-the parallel efficiency, and the load average before each configuration (the
-speed-up cannot be reached on cores that other jobs are using). It also checks
-that both runs gave identical results.
+(target on a 2-core machine: >= 1.7), the summed per-point wall and CPU times,
+the occupancy (summed point wall time / (workers x wall): how busy the engine kept
+its workers), the parallel efficiency, and the load average before each
+configuration: the speed-up cannot be reached on cores that other jobs are using,
+which shows as point wall times well above their CPU times. It also checks that
+both runs gave identical results.
 
 Run:  python benchmarks/bench_sweep.py [--workers 2] [--cycles 3]
 """
@@ -44,8 +46,9 @@ def timed(workers, cycles, root):
         raise SystemExit(f"{workers} worker(s): {len(summary.failed)} point(s) failed: "
                          + "; ".join(r["error"]["message"] for r in summary.failed))
     work = sum(r["wall_time_s"] for r in summary.records)
+    cpu = sum(r["cpu_time_s"] for r in summary.records)
     results = [r["result"] for r in summary.records]
-    return wall, work, load, results
+    return wall, work, cpu, load, results
 
 
 def main(argv=None):
@@ -58,20 +61,25 @@ def main(argv=None):
     args = ap.parse_args(argv)
     root = tempfile.mkdtemp(prefix="bench_sweep_")
     try:
-        w1, k1, l1, r1 = timed(1, args.cycles, root)
-        wn, kn, ln, rn = timed(args.workers, args.cycles, root)
+        runs = [(1,) + timed(1, args.cycles, root),
+                (args.workers,) + timed(args.workers, args.cycles, root)]
     finally:
         shutil.rmtree(root, ignore_errors=True)
     print(f"{len(POINTS)} points (unidirectional, cosine 10x2, 32 steps/period, "
           f"{args.cycles} periods), {os.cpu_count()} CPUs")
-    print(f"{'workers':>8} {'wall (s)':>9} {'sum of point times (s)':>23} "
-          f"{'load before':>12}")
-    print(f"{1:>8} {w1:9.2f} {k1:23.2f} {l1:12.2f}")
-    print(f"{args.workers:>8} {wn:9.2f} {kn:23.2f} {ln:12.2f}")
+    print(f"{'workers':>8} {'wall (s)':>9} {'point wall sum (s)':>19} {'point CPU sum (s)':>18} "
+          f"{'occupancy':>10} {'load before':>12}")
+    for n, wall, work, cpu, load, _ in runs:
+        print(f"{n:>8} {wall:9.2f} {work:19.2f} {cpu:18.2f} {work / (n * wall):10.2f} "
+              f"{load:12.2f}")
+    (_, w1, k1, c1, _, r1), (n, wn, kn, cn, _, rn) = runs
     speedup = w1 / wn
     print(f"speed-up {speedup:.2f} (target >= 1.7 on 2 workers: "
           f"{'met' if speedup >= 1.7 else 'NOT met'}); parallel efficiency "
-          f"{speedup / args.workers:.2f}; results identical: {r1 == rn}")
+          f"{speedup / n:.2f}; results identical: {r1 == rn}")
+    print(f"occupancy = point wall sum / (workers x wall): how busy the engine kept the "
+          f"workers; point wall / CPU = {kn / cn:.2f} on {n} workers ({k1 / c1:.2f} on 1): "
+          "above 1, the workers waited for a core (other jobs on the machine)")
 
 
 if __name__ == "__main__":

@@ -332,7 +332,8 @@ def run_point(payload):
     dict
         The point's record: ``status`` ("ok" or "failed"), ``result`` (ok) or
         ``error`` (failed: type, message, traceback, simulated time reached), the
-        wall time (s), the worker (host:pid), distinct warnings, the payload.
+        wall and CPU time (s; CPU well below wall means the worker shared its core),
+        the worker (host:pid), distinct warnings, the payload.
         ``result`` holds ``swimming_speed_m_s`` (U, mean centroid x-velocity over
         the last rotating period), ``normalized_speed`` (U* = U L / (omega W^2)),
         the speeds of every rotating period (m/s and normalized), ``theta_max_rad``
@@ -341,7 +342,7 @@ def run_point(payload):
     """
     from threadpoolctl import threadpool_limits
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     record = {"format": RECORD_FORMAT, "key": payload["key"], "status": "failed",
               "parameters": payload["parameters"], "protocol": payload["protocol"],
               "version": payload["version"], "result": None, "error": None,
@@ -399,6 +400,7 @@ def run_point(payload):
             msgs.append(text)
     record["warnings"] = msgs[:10]
     record["wall_time_s"] = time.perf_counter() - t0
+    record["cpu_time_s"] = time.process_time() - c0   # < wall: the worker shared its core
     record["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     return record
 
