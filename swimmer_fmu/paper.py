@@ -451,15 +451,22 @@ def main(argv=None):
     """``python -m swimmer_fmu.paper``; returns the exit code (0 ok, 1 failed points, 2 usage)."""
     ap = argparse.ArgumentParser(
         prog="python -m swimmer_fmu.paper", formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Reproduce a figure of the paper (Proc. R. Soc. A 2014): run its sweep "
-                    "(resumable: finished runs under OUT/runs are reused) and write "
-                    "OUT/fig<FIGURE>.png and OUT/fig<FIGURE>.csv (with --quick: "
-                    "fig<FIGURE>_quick.*).",
-        epilog="figures: 3a U vs omega, B; 3b U* vs M*; 4a theta_max vs Mn; 4b theta_max, U "
-               "vs Fn at M* = 1 and U vs L0/L; 6a bidirectional U* vs M* and L0/L; 6b U vs "
-               "Fn and twist profiles; 7 both designs vs Fn and twist; 10 RFT U(n)/U(1); mesh: "
-               "quick against full settings on 3b and 6a.\n"
-               "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error.")
+        description="Reproduce a figure of the paper (Proc. R. Soc. A 2014): run its sweep\n"
+                    "(resumable: finished runs under DIR/runs are reused) and write\n"
+                    "DIR/fig<FIGURE>.png and DIR/fig<FIGURE>.csv (with --quick: "
+                    "fig<FIGURE>_quick.*).\nSee docs/paper.md.",
+        epilog="figures:\n"
+               "  3a    unidirectional U against omega at several B\n"
+               "  3b    unidirectional U* against M*\n"
+               "  4a    unidirectional theta_max against Mn\n"
+               "  4b    unidirectional theta_max and U* against Fn at M* = 1; U* against L0/L\n"
+               "  6a    bidirectional U* against M* and against L0/L\n"
+               "  6b    bidirectional U against Fn, twist profiles\n"
+               "  7     both designs against Fn and against the twist\n"
+               "  10    RFT U(n) / U(1) for a power-law twist\n"
+               "  mesh  quick against full settings on 3b and 6a (and two 40x8 runs)\n"
+               "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error, "
+               "130 interrupted (run again to resume).")
     ap.add_argument("figure", choices=list(FIGURES) + ["all"],
                     help="figure to make, or all of them (no default)")
     ap.add_argument("--quick", action="store_true",
