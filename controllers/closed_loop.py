@@ -1,0 +1,215 @@
+"""The closed loop: steering controller + ChiralSwimmer FMU, and its model prediction.
+
+:func:`run_closed_loop` steps one :class:`~controllers.runner.CoSimulation` at the
+scenario's communication step. At each communication point ``t_k`` it reads the
+outputs, updates the target bookkeeping, asks the controller for the inputs of
+``[t_k, t_k + step]``, records the row and calls ``doStep``. It ends when every
+target is reached or timed out, when the controller finds the swimmer not
+steerable, or when a step fails after its retries.
+
+:func:`compare_with_model` runs the same controller on the identified model
+(:func:`controllers.design.predict_approach`) from the co-simulated state at the
+start of each approach and measures the agreement.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .design import predict_approach
+from .runner import OUTPUTS, FMUStepError, Trajectory
+from .steering import SteeringController, TargetSequence
+
+__all__ = ["ClosedLoopResult", "run_closed_loop", "compare_with_model", "make_controller",
+           "STATUSES"]
+
+STATUSES = ("reached", "not_reached", "not_steerable", "failed")
+_X = OUTPUTS.index("position.x")
+_POS = slice(_X, _X + 3)
+
+
+@dataclass
+class ClosedLoopResult:
+    """Outcome of one closed-loop run.
+
+    ``status`` is one of :data:`STATUSES`; ``message`` explains a status other
+    than ``reached``; ``targets`` are the :class:`~controllers.steering.TargetResult`;
+    ``sigma`` the sign the controller learned; timing in s.
+    """
+
+    status: str
+    message: str
+    trajectory: Trajectory
+    targets: list
+    sigma: object
+    events: list
+    retries: list
+    wall_seconds: float
+    dostep_seconds: float
+    dostep_calls: int
+    start_position: tuple = field(default=(0.0, 0.0, 0.0))
+
+    @property
+    def outside_fraction(self):
+        """Fraction of the loop's wall time spent outside ``doStep``."""
+        return 1.0 - self.dostep_seconds / self.wall_seconds if self.wall_seconds > 0 else 0.0
+
+
+def make_controller(settings, model, design):
+    """The steering controller for a scenario, an identified model and a design."""
+    period = model.period
+    return SteeringController(
+        field_min=settings.field_min, field_max=settings.field_max,
+        speed_map=model.speed_map, gain=design.gain, period=period,
+        twist_time=settings.twist_periods * period, probe_time=period,
+        check_delay=period + model.delay + 3.0 * model.lag,
+        check_window=0.5 * period)
+
+
+def run_closed_loop(cosim, scenario, model, design, *, progress=None):
+    """Steer the co-simulated swimmer through the scenario's targets.
+
+    Parameters
+    ----------
+    cosim : controllers.runner.CoSimulation
+        Initialized at t = 0, not yet stepped.
+    scenario : controllers.scenario.Scenario
+    model : controllers.identification.IdentifiedModel
+        For the speed map and the reversal check timing (not for the sign).
+    design : controllers.design.Design
+        For the gain.
+    progress : callable, optional
+        ``progress(fraction, text)`` after each step.
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    settings = scenario.controller
+    period = model.period
+    ctrl = make_controller(settings, model, design)
+    seq = TargetSequence(scenario.targets, hold_time=period)
+    traj = Trajectory()
+    step = scenario.step
+    total = sum(t.timeout for t in scenario.targets)
+    status, message = None, ""
+    wall0 = _time.perf_counter()
+    dostep0, calls0 = cosim.dostep_seconds, cosim.dostep_calls
+    retries0 = len(cosim.retries)
+    y = cosim.outputs()
+    start = y[_POS].copy()
+    last_field = settings.field_max
+    while True:
+        t = cosim.time
+        rel = y.copy()
+        rel[_POS] -= start
+        x = float(rel[_X])
+        target = seq.update(t, x)
+        if target is None:
+            traj.append(t, last_field, 0, rel, math.nan, seq.index, "done")
+            break
+        hold = settings.deadband * target.tolerance
+        resume = (settings.deadband + settings.hysteresis) * target.tolerance
+        cmd = ctrl.update(t, x, target.position, hold_within=hold, resume_beyond=resume)
+        if cmd.mode == "stopped":
+            traj.append(t, cmd.field, 0, rel, target.position, seq.index, "stopped")
+            seq.abandon(t, x)
+            status, message = "not_steerable", ctrl.not_steerable
+            break
+        seq.note_direction(cmd.direction)
+        traj.append(t, cmd.field, cmd.direction, rel, target.position, seq.index, cmd.mode)
+        last_field = cmd.field
+        cosim.set_inputs(cmd.field, cmd.direction)
+        try:
+            cosim.do_step(step)
+        except FMUStepError as exc:
+            seq.abandon(t, x)
+            status, message = "failed", str(exc)
+            break
+        y = cosim.outputs()
+        if progress is not None:
+            done = sum(r.finished - r.activated for r in seq.results[:-1]
+                       if not math.isnan(r.finished))
+            frac = min(1.0, (done + cosim.time - seq.results[-1].activated) / total)
+            progress(frac, f"t = {cosim.time:.3f} s, target {min(seq.index + 1, len(seq.targets))}"
+                           f"/{len(seq.targets)}, {cmd.mode}")
+    wall = _time.perf_counter() - wall0
+    if status is None:
+        reached = all(r.reached for r in seq.results)
+        status = "reached" if reached else "not_reached"
+        if not reached:
+            missed = [i + 1 for i, r in enumerate(seq.results) if not r.reached]
+            message = f"target(s) {missed} not reached within their timeout"
+    return ClosedLoopResult(
+        status=status, message=message, trajectory=traj, targets=seq.results,
+        sigma=ctrl.sigma, events=list(ctrl.events), retries=list(cosim.retries[retries0:]),
+        wall_seconds=wall, dostep_seconds=cosim.dostep_seconds - dostep0,
+        dostep_calls=cosim.dostep_calls - calls0, start_position=tuple(start))
+
+
+def compare_with_model(result, scenario, model, design):
+    """Predict each co-simulated approach with the model and measure the agreement.
+
+    An approach starts at the first communication point of a target where the
+    controller is tracking (after the twist hold and the sign probe for the
+    first target) and ends when the co-simulated swimmer enters its tolerance
+    for the last time (``time_to_reach``). The model starts from the
+    co-simulated position, speed (mean over the previous step) and recent
+    commands there.
+
+    Returns
+    -------
+    list of dict
+        Per target with an approach: ``target`` (index), ``start`` (s),
+        ``distance`` (m), ``cosim_time_to_reach`` and ``model_time_to_reach``
+        (s from the approach start; None if not reached), ``max_position_difference``
+        (m, over the co-simulated approach) and its ratio to ``distance``,
+        ``t`` / ``x_model`` arrays (for the plot).
+    """
+    if result.sigma is None:
+        return []
+    a = result.trajectory.arrays()
+    t, x, d, b = a["t"], a["dx"], a["direction"], a["field"]
+    idx = a["target_index"]
+    mode = a["mode"]
+    step = scenario.step
+    out = []
+    for i, res in enumerate(result.targets):
+        rows = np.nonzero((idx == i) & (mode == "track"))[0]
+        if rows.size == 0:
+            continue
+        k = int(rows[0])
+        t0 = float(t[k])
+        v0 = float((x[k] - x[k - 1]) / (t[k] - t[k - 1])) if k > 0 else 0.0
+        moving = d[:k][d[:k] != 0]
+        direction0 = int(moving[-1]) if moving.size else 0
+        history = [(float(t[j]), 0.0 if d[j] == 0 else
+                    model.sigma * d[j] * model.speed_map.speed(b[j]))
+                   for j in range(max(0, k - 8), k)]
+        tg = scenario.targets[i]
+        remaining = tg.timeout - (t0 - res.activated)
+        end = res.finished if not math.isnan(res.finished) else t[-1]
+        duration = max(remaining, end - t0) if remaining > 0 else end - t0
+        pred = predict_approach(model, design, scenario.controller, tg, t0=t0, x0=float(x[k]),
+                                v0=v0, direction0=direction0, sigma=result.sigma,
+                                duration=duration, hold_time=model.period, history=history)
+        cosim_ttr = (res.activated + res.time_to_reach - t0) if res.reached else None
+        m = pred["result"]
+        model_ttr = (m.activated + m.time_to_reach - t0) if m.reached else None
+        # position difference over the co-simulated approach (common grid: same step)
+        t_end = t0 + cosim_ttr if cosim_ttr is not None else float(end)
+        sel = (t >= t0 - 1e-12) & (t <= t_end + 1e-12)
+        xm = np.interp(t[sel], pred["t"], pred["x"], right=np.nan)
+        diff = np.abs(xm - x[sel])
+        distance = abs(tg.position - float(x[k]))
+        maxdiff = float(np.nanmax(diff)) if np.any(np.isfinite(diff)) else math.nan
+        out.append({"target": i, "start": t0, "distance": distance,
+                    "cosim_time_to_reach": cosim_ttr, "model_time_to_reach": model_ttr,
+                    "max_position_difference": maxdiff,
+                    "relative_position_difference": maxdiff / distance if distance else math.nan,
+                    "step": step, "t": pred["t"], "x_model": pred["x"]})
+    return out

@@ -1,0 +1,270 @@
+"""Identification of a low-order swimmer model from FMU step responses.
+
+The model (inputs: direction ``d`` in {-1, 0, +1} and field magnitude ``B``;
+output: centroid x)::
+
+    v_cmd(t) = sigma * d(t) * g(B(t))                   speed map g, sign sigma
+    V(s)     = exp(-delay s) / (lag s + 1) * V_cmd(s)    lag after a change
+    x'(t)    = v(t)
+
+Experiments (:func:`identify`), all on one FMU instance through
+:class:`controllers.runner.CoSimulation`, sampled at ``sample_step``:
+
+1. the field held still (direction 0) at ``field_max`` for the twist time; the
+   FMU state is saved there (``getFMUstate``);
+2. for each field level (geometric between ``field_min`` and ``field_max``),
+   from that saved state: direction +1 for ``settle + measure`` periods. The
+   steady speed is the mean x-velocity over the last ``measure`` periods
+   (whole periods, so the in-period wobble averages out); the start response
+   gives a (delay, lag) fit;
+3. at ``field_min`` and ``field_max``, continuing from step 2: direction -1 for
+   ``settle + measure`` periods: the reversed speed and a (delay, lag) fit of
+   the reversal.
+
+The (delay, lag) fit is a least-squares fit of the position after the change,
+``x(t) = x0 + v_a t + (v_b - v_a) r(t)``, with ``r`` the ramp response of the
+lag and delay, ``v_a`` and ``v_b`` the measured steady speeds before and after.
+The model's lag and delay are the largest fitted (a conservative design).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .runner import OUTPUTS
+from .steering import SpeedMap
+
+__all__ = ["IdentifiedModel", "ChangeResponse", "identify", "fit_lag", "ramp_response"]
+
+_X = OUTPUTS.index("position.x")
+
+
+@dataclass(frozen=True)
+class ChangeResponse:
+    """One recorded input change and its (delay, lag) fit.
+
+    ``t`` (s, from the change) and ``x`` (m, relative to x at the change) are the
+    samples; ``v_before`` and ``v_after`` the steady speeds (m/s); ``delay`` and
+    ``lag`` (s) the fit, ``rms`` (m) its residual (NaN when the change of speed is
+    too small to fit).
+    """
+
+    kind: str  # "start" or "reversal"
+    field: float
+    v_before: float
+    v_after: float
+    delay: float
+    lag: float
+    rms: float
+    t: np.ndarray = field(repr=False)
+    x: np.ndarray = field(repr=False)
+
+    def as_dict(self):
+        return {"kind": self.kind, "field": self.field, "v_before": self.v_before,
+                "v_after": self.v_after, "delay": _none(self.delay), "lag": _none(self.lag),
+                "rms": _none(self.rms)}
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """The identified low-order model (see the module docstring).
+
+    Attributes
+    ----------
+    sigma : int
+        Sign of the x-velocity for direction +1 (at ``field_max``).
+    speed_map : SpeedMap
+        |v| against B for direction +1.
+    forward_speeds : tuple of float
+        Signed steady x-velocities for direction +1 at ``speed_map.fields``, m/s.
+    reversals : tuple of ChangeResponse
+        The reversal experiments (direction +1 -> -1).
+    starts : tuple of ChangeResponse
+        The start responses (direction 0 -> +1) at each level.
+    reversible : bool
+        True when every reversal reversed the velocity, with a reversed speed of
+        at least half the forward one.
+    delay, lag : float
+        Model dead time and first-order lag, s.
+    period : float
+        Field period, s.
+    """
+
+    sigma: int
+    speed_map: SpeedMap
+    forward_speeds: tuple
+    reversals: tuple
+    starts: tuple
+    reversible: bool
+    delay: float
+    lag: float
+    period: float
+
+    def as_dict(self):
+        return {"sigma": self.sigma, "fields": list(self.speed_map.fields),
+                "speeds": list(self.speed_map.speeds),
+                "forward_velocities": list(self.forward_speeds),
+                "reversible": self.reversible, "delay": self.delay, "lag": self.lag,
+                "period": self.period,
+                "reversals": [r.as_dict() for r in self.reversals],
+                "starts": [s.as_dict() for s in self.starts]}
+
+
+def _none(v):
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
+
+
+def ramp_response(t, delay, lag):
+    """Position response to a unit step of the speed command (m per m/s).
+
+    ``r(t) = 0`` for ``t < delay``, else ``s - lag (1 - exp(-s / lag))`` with
+    ``s = t - delay`` (``s`` for ``lag = 0``).
+    """
+    s = np.maximum(np.asarray(t, float) - delay, 0.0)
+    if lag <= 0.0:
+        return s
+    return s - lag * (-np.expm1(-s / lag))
+
+
+def fit_lag(t, x, v_before, v_after, max_time):
+    """Least-squares (delay, lag) of ``x = v_before t + (v_after - v_before) r(t)``.
+
+    Parameters
+    ----------
+    t, x : ndarray
+        Samples from the change (t = 0, x = 0 there), s and m.
+    v_before, v_after : float
+        Steady speeds before and after, m/s.
+    max_time : float
+        Upper bound of delay and lag, s.
+
+    Returns
+    -------
+    (delay, lag, rms) : floats, s, s, m. NaN when ``|v_after - v_before|`` is below
+    10 % of the larger speed (nothing to fit).
+    """
+    dv = v_after - v_before
+    if abs(dv) < 0.1 * max(abs(v_before), abs(v_after)) or dv == 0.0:
+        return math.nan, math.nan, math.nan
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+
+    def residual(p):
+        return (v_before * t + dv * ramp_response(t, p[0], p[1]) - x) / abs(dv)
+
+    best = None
+    for guess in ((0.0, 0.05 * max_time), (0.05 * max_time, 0.0), (0.1 * max_time,
+                                                                     0.1 * max_time)):
+        sol = least_squares(residual, guess, bounds=([0.0, 0.0], [max_time, max_time]),
+                            xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    rms = float(np.sqrt(np.mean((residual(best.x) * abs(dv)) ** 2)))
+    return float(best.x[0]), float(best.x[1]), rms
+
+
+def _run(cosim, field_, direction, duration, sample_step):
+    """Hold the inputs for ``duration``; returns times (s) and x (m) from the start."""
+    n = max(1, int(round(duration / sample_step)))
+    h = duration / n
+    t0, x0 = cosim.time, cosim.outputs()[_X]
+    ts, xs = [0.0], [0.0]
+    cosim.set_inputs(field_, direction)
+    for _ in range(n):
+        cosim.do_step(h)
+        ts.append(cosim.time - t0)
+        xs.append(cosim.outputs()[_X] - x0)
+    return np.array(ts), np.array(xs)
+
+
+def _mean_velocity(t, x, window):
+    k = int(np.searchsorted(t, t[-1] - window - 1e-12))
+    return float((x[-1] - x[k]) / (t[-1] - t[k]))
+
+
+def identify(cosim, *, field_min, field_max, levels, period, twist_time, sample_step,
+             settle=1.0, measure=1.0, progress=None):
+    """Run the identification experiments on a fresh FMU instance (module docstring).
+
+    Parameters
+    ----------
+    cosim : controllers.runner.CoSimulation
+        Initialized at t = 0; it ends at ``twist_time`` in the twisted state
+        (restored).
+    field_min, field_max : float
+        Field range, T.
+    levels : int
+        Number of field levels of the speed map (>= 2; 1 if field_min == field_max).
+    period : float
+        Field period, s.
+    twist_time : float
+        Duration of the initial still-field hold, s.
+    sample_step : float
+        Communication step of the experiments, s.
+    settle, measure : float
+        Periods before and for the speed measurement (> 0).
+    progress : callable, optional
+        ``progress(fraction)`` after each experiment.
+
+    Returns
+    -------
+    IdentifiedModel
+    """
+    if field_min == field_max:
+        fields = np.array([field_min])
+    else:
+        fields = np.geomspace(field_min, field_max, levels)
+    run_time = (settle + measure) * period
+    n_exp = len(fields) + (2 if len(fields) > 1 else 1)
+    done = 0
+    if twist_time > 0.0:
+        _run(cosim, field_max, 0, twist_time, sample_step)
+    twisted = cosim.get_state()
+    forward, starts, reversals = [], [], []
+    after_forward = {}
+    try:
+        for b in fields:
+            cosim.set_state(twisted)
+            t, x = _run(cosim, b, +1, run_time, sample_step)
+            v = _mean_velocity(t, x, measure * period)
+            forward.append(v)
+            first = t <= period + 1e-12
+            d, lag, rms = fit_lag(t[first], x[first], 0.0, v, period)
+            starts.append(ChangeResponse("start", float(b), 0.0, v, d, lag, rms, t, x))
+            if b in (fields[0], fields[-1]):
+                after_forward[float(b)] = cosim.get_state()
+            done += 1
+            if progress:
+                progress(done / n_exp)
+        for b, state in after_forward.items():
+            cosim.set_state(state)
+            v_a = forward[0] if b == float(fields[0]) else forward[-1]
+            t, x = _run(cosim, b, -1, run_time, sample_step)
+            v_b = _mean_velocity(t, x, measure * period)
+            first = t <= period + 1e-12
+            d, lag, rms = fit_lag(t[first], x[first], v_a, v_b, period)
+            reversals.append(ChangeResponse("reversal", b, v_a, v_b, d, lag, rms, t, x))
+            done += 1
+            if progress:
+                progress(done / n_exp)
+    finally:
+        for state in after_forward.values():
+            cosim.free_state(state)
+        cosim.set_state(twisted)
+        cosim.free_state(twisted)
+    forward = np.array(forward)
+    sigma = 1 if forward[-1] > 0 else -1
+    reversible = all(r.v_before * r.v_after < 0 and abs(r.v_after) >= 0.5 * abs(r.v_before)
+                     for r in reversals)
+    fits = [r for r in (reversals if reversible else starts) if not math.isnan(r.lag)]
+    delay = max((r.delay for r in fits), default=0.0)
+    lag = max((r.lag for r in fits), default=0.0)
+    return IdentifiedModel(sigma=sigma, speed_map=SpeedMap(tuple(fields), tuple(np.abs(forward))),
+                           forward_speeds=tuple(float(v) for v in forward),
+                           reversals=tuple(reversals), starts=tuple(starts),
+                           reversible=bool(reversible), delay=float(delay), lag=float(lag),
+                           period=float(period))

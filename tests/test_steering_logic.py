@@ -1,0 +1,311 @@
+"""Logic of the steering controller, the identification fit and the gain design,
+against a small plain-Python plant with a known answer (no FMU here).
+
+The plant (``FakeCoSim``) has the interface of :class:`controllers.runner.CoSimulation`
+that the closed loop and the identification use. Its x-velocity follows
+``sigma * d * g(B)`` through a first-order lag and a dead time (exact closed form
+over sub-steps); ``reversible=False`` makes it swim the same way for either
+rotation (the unidirectional design's behaviour). The FMU tests are in
+``test_controller.py``.
+"""
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from controllers.closed_loop import compare_with_model, run_closed_loop
+from controllers.design import ModelPlant, design_gain, discrete_margins, plant
+from controllers.identification import fit_lag, identify, ramp_response
+from controllers.runner import OUTPUTS
+from controllers.scenario import parse_scenario
+from controllers.steering import SpeedMap, SteeringController, TargetSequence
+from controllers.scenario import Target
+
+PERIOD = 0.01
+
+
+def g_true(b):
+    """Speed magnitude (m/s) against field (T): saturating, 0.8 mm/s at strong fields."""
+    return 8e-4 * b / (b + 8e-4)
+
+
+class FakeCoSim:
+    """A plain-Python stand-in for CoSimulation (see the module docstring)."""
+
+    def __init__(self, sigma=-1, lag=4e-4, delay=2e-4, reversible=True, substeps=50):
+        self.sigma, self.lag, self.delay = sigma, lag, delay
+        self.reversible = reversible
+        self.substeps = substeps
+        self.time = 0.0
+        self.x = 50e-6
+        self.v = 0.0
+        self.field, self.direction = 0.0, 0
+        self.cmds = [(-math.inf, 0.0)]
+        self.dostep_seconds = 0.0
+        self.dostep_calls = 0
+        self.retries = []
+        self.states = {}
+
+    def command(self):
+        if self.direction == 0:
+            return 0.0
+        d = self.direction if self.reversible else 1
+        return self.sigma * d * g_true(self.field)
+
+    def set_inputs(self, field, direction):
+        self.field, self.direction = field, direction
+
+    def _cmd_at(self, t):
+        c = self.cmds[0][1]
+        for ts, v in self.cmds:
+            if ts <= t:
+                c = v
+        return c
+
+    def do_step(self, h):
+        self.cmds.append((self.time, self.command()))
+        dh = h / self.substeps
+        for i in range(self.substeps):
+            u = self._cmd_at(self.time + (i + 0.5) * dh - self.delay)
+            a = math.exp(-dh / self.lag)
+            self.x += u * dh + (self.v - u) * self.lag * (1 - a)
+            self.v = u + (self.v - u) * a
+        self.time += h
+        self.dostep_calls += 1
+
+    def outputs(self):
+        y = np.zeros(len(OUTPUTS))
+        y[OUTPUTS.index("position.x")] = self.x
+        y[OUTPUTS.index("velocity.x")] = self.v
+        return y
+
+    def get_state(self):
+        key = len(self.states)
+        self.states[key] = (self.time, self.x, self.v, self.field, self.direction,
+                            list(self.cmds))
+        return key
+
+    def set_state(self, key):
+        (self.time, self.x, self.v, self.field, self.direction, cmds) = self.states[key]
+        self.cmds = list(cmds)
+
+    def free_state(self, key):
+        del self.states[key]
+
+
+def scenario(targets, step=0.0025, field_min=0.001, field_max=0.02, **controller):
+    return parse_scenario({
+        "step": step,
+        "targets": [{"position": p, "tolerance": 2e-6, "timeout": 0.3} for p in targets],
+        "controller": {"field_min": field_min, "field_max": field_max, **controller}})
+
+
+def identified(cosim, sc):
+    s = sc.controller
+    return identify(cosim, field_min=s.field_min, field_max=s.field_max,
+                    levels=s.identification_levels, period=PERIOD,
+                    twist_time=s.twist_periods * PERIOD, sample_step=PERIOD / 16)
+
+
+# ---------------------------------------------------------------- speed map
+
+def test_speed_map_interpolates_in_log_field_and_inverts():
+    m = SpeedMap((0.001, 0.01), (4e-4, 8e-4))
+    assert m.speed(math.sqrt(0.001 * 0.01)) == pytest.approx(6e-4, rel=1e-12)
+    assert m.field_for(6e-4) == pytest.approx(math.sqrt(1e-5), rel=1e-12)
+    assert m.field_for(1e-4) == 0.001 and m.field_for(1.0) == 0.01
+    # non-monotone measurement: the inverse uses the running maximum
+    n = SpeedMap((0.001, 0.002, 0.004), (4e-4, 8e-4, 7e-4))
+    assert n.field_for(8e-4) == 0.002
+    with pytest.raises(ValueError, match="strictly increasing"):
+        SpeedMap((0.002, 0.001), (1e-4, 2e-4))
+
+
+# ---------------------------------------------------------------- identification
+
+def test_fit_lag_recovers_a_known_first_order_lag_and_delay():
+    t = np.linspace(0.0, PERIOD, 33)
+    x = -8e-4 * t + 1.6e-3 * ramp_response(t, 3e-4, 7e-4)
+    delay, lag, rms = fit_lag(t, x, -8e-4, 8e-4, PERIOD)
+    assert delay == pytest.approx(3e-4, rel=1e-6)
+    assert lag == pytest.approx(7e-4, rel=1e-6)
+    assert rms < 1e-15
+
+
+def test_identify_recovers_the_fake_plant():
+    sim = FakeCoSim(sigma=-1, lag=4e-4, delay=2e-4)
+    sc = scenario([3e-5])
+    model = identified(sim, sc)
+    assert model.sigma == -1 and model.reversible
+    for b, v in zip(model.speed_map.fields, model.speed_map.speeds):
+        assert v == pytest.approx(g_true(b), rel=1e-9)
+    assert model.lag == pytest.approx(4e-4, rel=0.02)
+    assert model.delay == pytest.approx(2e-4, rel=0.05)
+    assert sim.time == pytest.approx(2 * PERIOD)  # back at the twisted state
+    assert not sim.states  # every saved state freed
+
+
+def test_identify_flags_a_swimmer_that_does_not_reverse():
+    model = identified(FakeCoSim(reversible=False), scenario([3e-5]))
+    assert not model.reversible
+    assert all(r.v_before * r.v_after > 0 for r in model.reversals)
+
+
+# ---------------------------------------------------------------- design
+
+@pytest.mark.parametrize("k_ts", [0.25, 0.5, 1.0, 1.5])
+def test_margins_of_a_sampled_integrator_match_the_closed_form(k_ts):
+    """L(z) = K Ts / (z - 1): |L| = K Ts / (2 sin(w Ts / 2)), phase -(pi + w Ts) / 2,
+    so PM = 90 deg - asin(K Ts / 2) and GM = 2 / (K Ts) (phase -180 deg at Nyquist)."""
+    ts = 0.0025
+    m = discrete_margins(k_ts / ts * plant(0.0, 0.0, ts))
+    assert m["phase_margin"] == pytest.approx(90 - math.degrees(math.asin(k_ts / 2)), abs=1e-6)
+    assert m["gain_margin"] == pytest.approx(2 / k_ts, rel=1e-9)
+    assert m["phase_crossover"] == pytest.approx(math.pi / ts, rel=1e-9)
+
+
+def test_margins_agree_with_python_control_where_it_finds_the_crossings():
+    loop = 150.0 * plant(5e-4, 3e-4, 0.0025)
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
+    m = discrete_margins(loop)
+    assert m["gain_margin"] == pytest.approx(gm, rel=1e-6)
+    assert m["phase_margin"] == pytest.approx(pm, abs=1e-4)
+    assert m["gain_crossover"] == pytest.approx(wgc, rel=1e-4)
+
+
+@pytest.mark.parametrize("lag,delay", [(0.0, 0.0), (5e-4, 0.0), (5e-4, 3e-4), (2e-3, 1e-3)])
+def test_design_meets_its_margins_and_is_stable(lag, delay):
+    d = design_gain(lag, delay, 0.0025, phase_margin=60.0)
+    assert d.phase_margin >= 60.0 - 1e-6
+    assert d.gain_margin >= 2.0 - 1e-9
+    assert d.stable and max(abs(p) for p in d.poles) < 1.0
+    # and the design is tight: 5 % more gain breaks one of the requirements
+    m = discrete_margins(1.05 * d.gain * plant(lag, delay, 0.0025))
+    assert m["phase_margin"] < 60.0 or m["gain_margin"] < 2.0
+
+
+def test_model_plant_matches_the_python_control_closed_loop():
+    """The exact-delay ModelPlant under linear P control follows the python-control
+    closed loop of the Pade/ZOH model (step response), to 1 % of the step."""
+    lag, delay, ts = 5e-4, 3e-4, 0.0025
+    d = design_gain(lag, delay, ts)
+    n = 20
+    resp = ct.step_response(d.closed_loop(), T=np.arange(n) * ts)
+    y_ct = np.squeeze(resp.outputs)
+    big = SpeedMap((1.0, 2.0), (1e9, 1e9))  # not used: direct speed commands below
+    pl = ModelPlant(+1, big, lag, delay)
+    xs = [0.0]
+    for _ in range(n - 1):
+        u = d.gain * (1.0 - pl.x)
+        pl._cmds.append((pl.t, u))
+        dh = ts / pl.substeps
+        for i in range(pl.substeps):
+            c = pl._cmd_at(pl.t + (i + 0.5) * dh - pl.delay)
+            a = math.exp(-dh / lag)
+            pl.x += c * dh + (pl.v - c) * lag * (1 - a)
+            pl.v = c + (pl.v - c) * a
+        pl.t += ts
+        xs.append(pl.x)
+    assert np.max(np.abs(np.array(xs) - y_ct)) < 0.01
+
+
+# ---------------------------------------------------------------- controller
+
+def make(sim_kwargs=None, targets=(3e-5, -2e-5, 1e-5), **ctrl):
+    sim = FakeCoSim(**(sim_kwargs or {}))
+    sc = scenario(list(targets), **ctrl)
+    model = identified(FakeCoSim(**(sim_kwargs or {})), sc)
+    design = design_gain(model.lag, model.delay, sc.step, sc.controller.phase_margin)
+    return sim, sc, model, design
+
+
+def test_closed_loop_reaches_targets_on_both_sides_with_few_reversals():
+    sim, sc, model, design = make()
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.status == "reached", res.message
+    assert res.sigma == -1  # learned from the probe, not given
+    for r in res.targets:
+        assert r.reached and abs(r.error) <= r.tolerance
+        assert r.reversals <= 2
+    a = res.trajectory.arrays()
+    assert set(a["mode"][: int(round(2 * PERIOD / sc.step))]) == {"twist"}
+    assert np.all(a["direction"][a["mode"] == "twist"] == 0)
+    # a reversal per target at most beyond the first (start, out, back, out again)
+    flips = np.count_nonzero(np.diff(np.sign(a["direction"][a["direction"] != 0])))
+    assert 2 <= flips <= 2 * len(sc.targets)
+
+
+def test_closed_loop_learns_the_opposite_sign_too():
+    sim, sc, model, design = make({"sigma": +1})
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.status == "reached" and res.sigma == +1
+
+
+def test_hold_does_not_chatter():
+    """Once within the deadband the controller holds; it resumes only beyond the
+    hysteresis threshold, so direction changes stay few while holding."""
+    sim, sc, model, design = make(targets=(3e-5,))
+    res = run_closed_loop(sim, sc, model, design)
+    a = res.trajectory.arrays()
+    held = a["mode"] == "hold"
+    assert held.any()
+    first = int(np.argmax(held))
+    assert np.all(a["direction"][first:-1] == 0)
+
+
+def test_unidirectional_plant_is_found_not_steerable():
+    sim, sc, model, design = make({"reversible": False})
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.status == "not_steerable"
+    assert "does not respond to reversals" in res.message
+    a = res.trajectory.arrays()
+    flips = np.count_nonzero(np.diff(np.sign(a["direction"][a["direction"] != 0])))
+    assert flips <= 1  # it stopped after the first failed reversal instead of oscillating
+    assert not any(r.reached for r in res.targets[1:])
+
+
+def test_model_prediction_of_the_fake_plant_is_exact():
+    """The fake plant is the model's own structure: the prediction must match it."""
+    sim, sc, model, design = make()
+    res = run_closed_loop(sim, sc, model, design)
+    preds = compare_with_model(res, sc, model, design)
+    assert len(preds) == 3
+    for p in preds:
+        assert p["relative_position_difference"] < 0.02
+        assert p["model_time_to_reach"] == pytest.approx(p["cosim_time_to_reach"], abs=1e-9)
+
+
+def test_target_sequence_timeout_and_hold_time():
+    seq = TargetSequence([Target(1.0, 0.1, 0.5), Target(0.0, 0.1, 0.5)], hold_time=0.2)
+    assert seq.update(0.0, 0.0).position == 1.0
+    seq.update(0.1, 0.95)  # enters
+    seq.update(0.2, 1.2)  # leaves: the hold restarts
+    seq.update(0.3, 1.05)
+    assert seq.update(0.45, 1.0).position == 1.0  # 0.15 s held: not yet
+    assert seq.update(0.5, 1.0).position == 0.0  # 0.2 s held: reached, next active
+    r = seq.results[0]
+    assert r.reached and r.time_to_reach == pytest.approx(0.3) and r.error == 0.0
+    assert seq.update(1.0, 0.5) is None  # timeout of the second
+    assert not seq.results[1].reached and seq.results[1].error == 0.5
+
+
+def test_reversals_are_counted_per_target():
+    seq = TargetSequence([Target(1.0, 0.1, 5.0)], hold_time=0.2)
+    for d in (0, 1, 1, 0, 1, -1, 0, -1, 1):
+        seq.note_direction(d)
+    assert seq.results[0].reversals == 2
+
+
+def test_controller_rejects_bad_settings():
+    m = SpeedMap((0.001, 0.02), (4e-4, 8e-4))
+    kw = dict(field_min=0.001, field_max=0.02, speed_map=m, gain=100.0, period=0.01,
+              twist_time=0.02, probe_time=0.01, check_delay=0.01, check_window=0.005)
+    SteeringController(**kw)
+    with pytest.raises(ValueError, match=r"field_min <= field_max.*0.03"):
+        SteeringController(**{**kw, "field_min": 0.03})
+    with pytest.raises(ValueError, match="gain must be finite and > 0, got -1"):
+        SteeringController(**{**kw, "gain": -1.0})
+    with pytest.raises(ValueError, match="check_window must be <= check_delay"):
+        SteeringController(**{**kw, "check_window": 0.02})
