@@ -1,0 +1,160 @@
+"""Scenario files: the shipped default is valid; each kind of error names its key,
+and the demo exits 2 having written nothing (these errors are found before any FMU
+is built or loaded; errors that need the FMU's model description are tested in
+test_controller.py)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from controllers.demo import run_demo
+from controllers.scenario import (DEFAULT_SCENARIO, ScenarioError, load_scenario,
+                                  parse_scenario)
+
+GOOD = {
+    "swimmer": {"design": "bidirectional", "nx": 10, "ny": 2},
+    "step": 0.005,
+    "targets": [{"position": 3e-5, "tolerance": 2e-6, "timeout": 0.5},
+                {"position": -2e-5, "tolerance": 2e-6, "timeout": 0.8}],
+    "controller": {"field_min": 0.002, "field_max": 0.02},
+}
+
+
+def test_issue_example_and_default_scenario_are_valid():
+    s = parse_scenario(GOOD)
+    assert s.step == 0.005 and len(s.targets) == 2
+    assert s.targets[1].position == -2e-5 and s.controller.field_max == 0.02
+    assert s.controller.deadband == 0.5 and s.controller.twist_periods == 2.0
+    d = load_scenario(DEFAULT_SCENARIO)
+    positions = [t.position for t in d.targets]
+    assert any(p > 0 for p in positions) and any(p < 0 for p in positions)
+    signs = [p > 0 for p in [0.0] + positions]
+    assert sum(a != b for a, b in zip(signs, signs[1:])) >= 2  # at least two reversals
+
+
+def edit(path_keys, value, delete=False):
+    data = json.loads(json.dumps(GOOD))
+    node = data
+    for k in path_keys[:-1]:
+        node = node[k]
+    if delete:
+        del node[path_keys[-1]]
+    else:
+        node[path_keys[-1]] = value
+    return data
+
+
+BAD = [
+    # (data, key named, words of the message)
+    (edit(["speed"], 1.0), "speed", "unknown key"),
+    (edit(["controller", "gain"], 3.0), "controller.gain", "unknown key"),
+    (edit(["targets", 0, "when"], 1.0), "targets[0].when", "unknown key"),
+    (edit(["step"], None, delete=True), "step", "missing required key"),
+    (edit(["targets", 1, "timeout"], None, delete=True), "targets[1].timeout",
+     "missing required key"),
+    (edit(["controller", "field_max"], None, delete=True), "controller.field_max",
+     "missing required key"),
+    (edit(["step"], "0.005"), "step", "must be a finite number > 0 (s), got str"),
+    (edit(["targets"], {"position": 1e-5}), "targets", "non-empty list"),
+    (edit(["targets"], []), "targets", "non-empty list"),
+    (edit(["targets", 0, "position"], True), "targets[0].position", "got bool"),
+    (edit(["swimmer"], ["nx", 10]), "swimmer", "must be an object"),
+    (edit(["swimmer", "nx"], [10]), "swimmer.nx", "must be a number or a string"),
+    (edit(["controller", "identification_levels"], 2.5), "controller.identification_levels",
+     "must be an integer >= 2"),
+    (edit(["step"], 0.0), "step", "must be a finite number > 0 (s), got 0.0"),
+    (edit(["step"], -0.005), "step", "got -0.005"),
+    (edit(["targets", 1, "tolerance"], -2e-6), "targets[1].tolerance", "> 0 (m), got -2e-06"),
+    (edit(["targets", 0, "timeout"], 0), "targets[0].timeout", "> 0 (s), got 0"),
+    (edit(["controller", "field_min"], 0.0), "controller.field_min", "> 0 (T), got 0.0"),
+    (edit(["controller", "field_max"], 0.001), "controller.field_max",
+     "must be >= field_min = 0.002 T, got 0.001"),
+    (edit(["controller", "deadband"], 1.5), "controller.deadband", "< 1"),
+    (edit(["controller", "hysteresis"], 0.8), "controller.hysteresis",
+     "deadband + hysteresis must be <= 1"),
+    (edit(["controller", "phase_margin"], 95), "controller.phase_margin", "< 90 (degrees)"),
+]
+
+
+@pytest.mark.parametrize("data,key,words", BAD, ids=[b[1] + ":" + b[2][:20] for b in BAD])
+def test_bad_scenarios_name_the_key(data, key, words):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data)
+    assert exc.value.key == key
+    assert str(exc.value).startswith(key + ": ")
+    assert words in str(exc.value)
+
+
+def test_non_finite_and_broken_json_are_rejected(tmp_path):
+    p = tmp_path / "s.json"
+    p.write_text(json.dumps(GOOD).replace("0.005", "NaN"))
+    with pytest.raises(ScenarioError, match="NaN and Infinity are not allowed"):
+        load_scenario(p)
+    p.write_text('{"step": 0.005,\n "targets": [}')
+    with pytest.raises(ScenarioError, match="not valid JSON: .* line 2 column"):
+        load_scenario(p)
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        load_scenario(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("data,key,words", BAD[::4], ids=[b[1] for b in BAD[::4]])
+def test_demo_exits_2_and_writes_nothing(tmp_path, data, key, words, capsys):
+    scen = tmp_path / "bad.json"
+    scen.write_text(json.dumps(data))
+    out = tmp_path / "out"
+    status, summary = run_demo(scen, out, fmu=tmp_path / "no_such.fmu", progress=False)
+    assert status == 2 and summary is None
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert key in err and words in err
+
+
+def test_demo_command_line_exit_status_2(tmp_path):
+    scen = tmp_path / "bad.json"
+    scen.write_text(json.dumps(edit(["targets", 0, "tolerance"], 0)))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "controllers.demo", "--scenario", str(scen),
+                           "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "targets[0].tolerance: must be a finite number > 0 (m), got 0" in proc.stderr
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- building the FMU
+
+def test_ensure_fmu_builds_when_missing_or_stale(tmp_path):
+    """ensure_fmu runs build_fmu.py --out PATH only when the FMU is missing or older
+    than a source (a stand-in builder here that counts its runs)."""
+    import os
+
+    from controllers.fmu import FMUBuildError, ensure_fmu, needs_build
+
+    root = tmp_path / "repo"
+    (root / "swimmer_fmu").mkdir(parents=True)
+    src = root / "swimmer_fmu" / "solver.py"
+    src.write_text("# source\n")
+    (root / "build_fmu.py").write_text(
+        "import sys, pathlib\n"
+        "out = pathlib.Path(sys.argv[sys.argv.index('--out') + 1])\n"
+        "out.parent.mkdir(parents=True, exist_ok=True)\n"
+        "out.write_text('fmu')\n"
+        "log = pathlib.Path(__file__).with_name('runs.txt')\n"
+        "log.write_text(log.read_text() + 'x' if log.exists() else 'x')\n")
+    fmu = root / "dist" / "ChiralSwimmer.fmu"
+    runs = root / "runs.txt"
+    assert needs_build(fmu, root)
+    ensure_fmu(fmu, root)
+    assert fmu.read_text() == "fmu" and runs.read_text() == "x"
+    ensure_fmu(fmu, root)  # fresh: not rebuilt
+    assert runs.read_text() == "x"
+    t = fmu.stat().st_mtime
+    os.utime(src, (t + 10, t + 10))  # a source edited after the build
+    assert needs_build(fmu, root)
+    ensure_fmu(fmu, root)
+    assert runs.read_text() == "xx"
+    (root / "build_fmu.py").write_text("import sys\nprint('boom'); sys.exit(3)\n")
+    fmu.unlink()
+    with pytest.raises(FMUBuildError, match="failed with exit code 3:\nboom"):
+        ensure_fmu(fmu, root)
