@@ -122,10 +122,15 @@ def _fmu_parameters(scenario, fmu_path):
 
 
 def _init_error_as_scenario_error(exc, params):
+    """The FMU's refusal at initialization as a ScenarioError naming the key."""
+    import re
+
     text = " ".join(exc.log) or str(exc)
-    for name in params:
-        if name in text:
-            return ScenarioError(f"swimmer.{name}", f"refused by the FMU: {text}")
+    m = re.search(r"refused: (\w+)", text)
+    names = [m.group(1)] if m and m.group(1) in params else []
+    names += [n for n in params if re.search(rf"\b{re.escape(n)}\b", text)]
+    if names:
+        return ScenarioError(f"swimmer.{names[0]}", f"refused by the FMU: {text}")
     return ScenarioError("swimmer", f"the FMU refused the parameters {params}: {text}")
 
 

@@ -161,7 +161,7 @@ class CoSimulation:
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
                         modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName=instance_name)
-        fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
         self._fmu = fmu
         try:
             for name, value in parameters.items():
@@ -183,6 +183,11 @@ class CoSimulation:
         except FMICallException as exc:
             raise FMUInitError(f"the FMU refused its parameters {parameters}: {exc}",
                                self.log) from None
+        # pythonfmu 0.7.0 can return only OK from initialization: the FMU reports a
+        # refusal through its logger (status error), so the host looks there.
+        errors = [line for line in self.log if line.startswith(("[ERROR]", "[FATAL]"))]
+        if errors:
+            raise FMUInitError(f"the FMU refused its parameters {parameters}", errors)
 
     def close(self):
         """Terminate and free the instance (idempotent); remove the unpacked FMU."""

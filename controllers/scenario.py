@@ -310,7 +310,8 @@ def check_swimmer_parameters(swimmer, variables):
             if name in _INPUTS:
                 raise ScenarioError(key, f"{name!r} is an input of the FMU, set by the "
                                          f"controller, not a parameter; parameters: {params}")
-            what = "unknown FMU parameter" if var is None else f"a {var.causality}, not a parameter"
+            what = ("unknown FMU parameter" if var is None
+                    else f"an FMU {var.causality}, not a parameter")
             raise ScenarioError(key, f"{what}; parameters: {params}")
         if var.type == "String":
             if not isinstance(value, str):
