@@ -51,6 +51,7 @@ class ClosedLoopResult:
     wall_seconds: float
     dostep_seconds: float
     dostep_calls: int
+    state_seconds: float = 0.0
     start_position: tuple = field(default=(0.0, 0.0, 0.0))
 
     @property
@@ -99,6 +100,7 @@ def run_closed_loop(cosim, scenario, model, design, *, progress=None):
     status, message = None, ""
     wall0 = _time.perf_counter()
     dostep0, calls0 = cosim.dostep_seconds, cosim.dostep_calls
+    state0 = getattr(cosim, "state_seconds", 0.0)
     retries0 = len(cosim.retries)
     y = cosim.outputs()
     start = y[_POS].copy()
@@ -148,7 +150,8 @@ def run_closed_loop(cosim, scenario, model, design, *, progress=None):
         status=status, message=message, trajectory=traj, targets=seq.results,
         sigma=ctrl.sigma, events=list(ctrl.events), retries=list(cosim.retries[retries0:]),
         wall_seconds=wall, dostep_seconds=cosim.dostep_seconds - dostep0,
-        dostep_calls=cosim.dostep_calls - calls0, start_position=tuple(start))
+        dostep_calls=cosim.dostep_calls - calls0,
+        state_seconds=getattr(cosim, "state_seconds", 0.0) - state0, start_position=tuple(start))
 
 
 def compare_with_model(result, scenario, model, design):
@@ -161,6 +164,10 @@ def compare_with_model(result, scenario, model, design):
     co-simulated position, speed (mean over the previous step) and recent
     commands there.
 
+    Nothing is predicted (an empty list) when the controller learned no sign or
+    the identified model is not reversible (its structure ``v = sigma d g(B)``
+    does not describe such a swimmer).
+
     Returns
     -------
     list of dict
@@ -170,8 +177,8 @@ def compare_with_model(result, scenario, model, design):
         (m, over the co-simulated approach) and its ratio to ``distance``,
         ``t`` / ``x_model`` arrays (for the plot).
     """
-    if result.sigma is None:
-        return []
+    if result.sigma is None or not model.reversible:
+        return []  # nothing learned, or a model that cannot describe the reversals
     a = result.trajectory.arrays()
     t, x, d, b = a["t"], a["dx"], a["direction"], a["field"]
     idx = a["target_index"]

@@ -244,6 +244,9 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
         "control_design": {**design.as_dict(), "linear_step_info": step_info},
         "model_vs_cosim": [{k: v for k, v in p.items() if k not in ("t", "x_model")}
                            for p in predictions],
+        "model_vs_cosim_note": (
+            "" if predictions else "no prediction: the identified model is not reversible"
+            if not model.reversible else "no prediction: the controller learned no sign"),
         "events": [{"time": t, "event": e} for t, e in result.events],
         "retries": [{"time": r.time, "step": r.step, "message": r.message}
                     for r in result.retries],
@@ -256,6 +259,7 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
             "closed_loop_wall_seconds": result.wall_seconds,
             "closed_loop_dostep_seconds": result.dostep_seconds,
             "closed_loop_dostep_calls": result.dostep_calls,
+            "closed_loop_state_saving_seconds": result.state_seconds,
             "cosim_outside_dostep_fraction": 1.0 - cosim_dostep / cosim_wall,
             "demo_outside_dostep_fraction": 1.0 - cosim_dostep / total,
         },

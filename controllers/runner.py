@@ -15,8 +15,10 @@ FMU's log.
 :class:`Trajectory` records time, inputs, outputs and targets per
 communication point.
 
-The runner keeps count of the wall time spent inside ``doStep`` so a caller
-can report the fraction spent outside it (controller, recording, fmpy).
+The runner keeps count of the wall time spent inside ``doStep``
+(``dostep_seconds``) and in saving the state before each step
+(``state_seconds``, part of the time outside ``doStep``), so a caller can report
+the fraction spent outside ``doStep`` (controller, recording, state saving, fmpy).
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ class CoSimulation:
         self.time = 0.0
         self.dostep_seconds = 0.0
         self.dostep_calls = 0
+        self.state_seconds = 0.0
         self._out_vr = [self.variables[n].valueReference for n in OUTPUTS]
         self._field_vr = [self.variables["field"].valueReference]
         self._direction_vr = [self.variables["direction"].valueReference]
@@ -292,10 +295,12 @@ class CoSimulation:
             raise ValueError(f"step must be > 0 s, got {step!r}")
         t_start = self.time
         n_log = len(self.log)
+        t0 = _time.perf_counter()
         if self._saved is not None:
             self._fmu.freeFMUstate(self._saved)
             self._saved = None
         self._saved = self._fmu.getFMUstate()
+        self.state_seconds += _time.perf_counter() - t0
         try:
             self._do_step(step)
             return

@@ -106,6 +106,27 @@ def test_rejected_step_is_rolled_back_and_reported(fmu):
     np.testing.assert_array_equal(a, b)
 
 
+def test_solver_failure_is_retried_with_halved_steps(fmu):
+    """No step cuts inside the FMU (max_step_cuts = 0): the field raised fivefold and
+    set rotating makes the full step's Newton fail; the runner rolls back, covers the
+    step with two halves, and lands where a run taking those halves directly lands."""
+    par = {**COARSE, "max_step_cuts": 0}
+    h = PERIOD / 16
+    with CoSimulation(fmu, par) as sim, CoSimulation(fmu, par) as ref:
+        for s in (sim, ref):
+            run_inputs(s, 0.0002, 0, PERIOD, h)
+        sim.set_inputs(0.001, +1)
+        sim.do_step(h)
+        assert [(r.time, r.step) for r in sim.retries] == [(pytest.approx(PERIOD), h)]
+        assert "Newton" in sim.retries[0].message
+        ref.set_inputs(0.001, +1)
+        ref.do_step(h / 2)
+        ref.do_step(h / 2)
+        assert ref.retries == []
+        assert sim.time == pytest.approx(ref.time, abs=1e-15)
+        np.testing.assert_array_equal(sim.outputs(), ref.outputs())
+
+
 def test_refused_parameters_raise_with_the_fmu_reason(fmu):
     with pytest.raises(FMUInitError, match=r"length must be finite and > 0, got -1"):
         CoSimulation(fmu, {**COARSE, "length": -1.0})
@@ -176,16 +197,21 @@ def test_cosimulated_approach_agrees_with_the_model(demo):
 
 
 def test_unidirectional_design_is_not_steerable(fmu, tmp_path):
-    from controllers.demo import run_demo
-
+    """Through the command line: exit status 1, status not_steerable, a clear
+    message, and it stops after the first reversal that does not reverse."""
     scen = write_scenario(tmp_path / "uni.json",
                           swimmer={"design": "unidirectional", **COARSE},
                           targets=[{"position": 1e-5, "tolerance": 2e-6, "timeout": 0.3},
                                    {"position": -1e-5, "tolerance": 2e-6, "timeout": 0.3}])
     out = tmp_path / "out"
-    status, summary = run_demo(scen, out, fmu=fmu, progress=False,
-                               stream=open(tmp_path / "stdout.txt", "w"))
-    assert status == 1 and summary["status"] == "not_steerable"
+    proc = subprocess.run([sys.executable, "-m", "controllers.demo", "--scenario", str(scen),
+                           "--out", str(out), "--fmu", str(fmu)], cwd=ROOT,
+                          capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "status: not_steerable (the swimmer does not respond to reversals" in proc.stdout
+    assert "closed loop" in proc.stdout  # the progress bar
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "not_steerable" and summary["design"] == "unidirectional"
     assert "does not respond to reversals" in summary["message"]
     assert not summary["model"]["reversible"]
     with open(out / "trajectory.csv", newline="") as fh:

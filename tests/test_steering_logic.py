@@ -309,3 +309,12 @@ def test_controller_rejects_bad_settings():
         SteeringController(**{**kw, "gain": -1.0})
     with pytest.raises(ValueError, match="check_window must be <= check_delay"):
         SteeringController(**{**kw, "check_window": 0.02})
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import controllers.design
+
+    res = doctest.testmod(controllers.design)
+    assert res.attempted >= 2 and res.failed == 0
