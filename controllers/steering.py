@@ -185,15 +185,19 @@ class SteeringController:
         self._field = self.field_max
         self._direction = 0
         self._last_moving = moving_direction
-        self._check = None  # (time, direction, field)
+        self._check = None  # (time, direction)
+        self._probe_start = None
         self.events = []
 
     # ------------------------------------------------------------ helpers
 
-    def _mean_velocity(self, t0, t1):
-        """Mean x-velocity between the recorded samples nearest t0 and t1."""
-        i0 = min(bisect.bisect_left(self._t, t0 - self._eps), len(self._t) - 1)
+    def _mean_velocity(self, t0):
+        """Mean x-velocity from the first sample at or after t0 to the last one.
+
+        At least the last interval is used when the window is shorter than a step.
+        """
         i1 = len(self._t) - 1
+        i0 = min(bisect.bisect_left(self._t, t0 - self._eps), i1 - 1)
         if i1 <= i0:
             return math.nan
         return (self._x[i1] - self._x[i0]) / (self._t[i1] - self._t[i0])
@@ -243,11 +247,13 @@ class SteeringController:
             return self._command(0, self._field, "stopped")
         if t < self.twist_time - eps:
             return self._command(0, self.field_max, "twist")
-        probe_end = self.twist_time + self.probe_time
         if self.sigma is None:
+            if self._probe_start is None:
+                self._probe_start = t
+            probe_end = self._probe_start + self.probe_time
             if t < probe_end - eps:
                 return self._command(+1, self.field_min, "probe")
-            v = self._mean_velocity(probe_end - 0.5 * self.probe_time, t)
+            v = self._mean_velocity(probe_end - 0.5 * self.probe_time)
             need = self.min_response * self.v_min
             if not (abs(v) >= need):
                 return self._stop(
@@ -260,7 +266,7 @@ class SteeringController:
         if self._check is not None and t >= self._check[0] - eps:
             _, d = self._check
             self._check = None
-            v = self._mean_velocity(t - self.check_window, t)
+            v = self._mean_velocity(t - self.check_window)
             expected = self.sigma * d
             need = self.min_response * self.v_min
             if not (expected * v >= need):

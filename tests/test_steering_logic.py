@@ -213,9 +213,9 @@ def test_model_plant_matches_the_python_control_closed_loop():
 
 # ---------------------------------------------------------------- controller
 
-def make(sim_kwargs=None, targets=(3e-5, -2e-5, 1e-5), **ctrl):
+def make(sim_kwargs=None, targets=(3e-5, -2e-5, 1e-5), step=0.0025, **ctrl):
     sim = FakeCoSim(**(sim_kwargs or {}))
-    sc = scenario(list(targets), **ctrl)
+    sc = scenario(list(targets), step=step, **ctrl)
     model = identified(FakeCoSim(**(sim_kwargs or {})), sc)
     design = design_gain(model.lag, model.delay, sc.step, sc.controller.phase_margin)
     return sim, sc, model, design
@@ -318,3 +318,30 @@ def test_docstring_examples_run():
 
     res = doctest.testmod(controllers.design)
     assert res.attempted >= 2 and res.failed == 0
+
+
+def test_communication_step_longer_than_the_probe_still_learns_the_sign():
+    """A step of 1.5 periods: the probe window holds a single step; the controller
+    uses that step instead of failing on an empty window."""
+    sim, sc, model, design = make(targets=(3e-5,), step=0.015)
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.sigma == -1 and res.status != "not_steerable", res.message
+
+
+def test_controllers_never_import_swimmer_fmu():
+    """The package talks to the FMU as a host does (DESIGN: who imports whom)."""
+    import ast
+    import pathlib
+
+    import controllers
+
+    for path in pathlib.Path(controllers.__file__).parent.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            assert not any(n.split(".")[0] == "swimmer_fmu" for n in names), path
