@@ -248,3 +248,15 @@ def test_bad_swimmer_parameters_exit_2_and_write_nothing(fmu, tmp_path, capsys, 
     assert not out.exists()
     err = capsys.readouterr().err
     assert key in err and words in err
+
+
+def test_docs_example_runs(fmu):
+    import re
+
+    text = (ROOT / "docs" / "controller.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
+    assert '"dist/ChiralSwimmer.fmu"' in code
+    ns = {}
+    exec(compile(code.replace('"dist/ChiralSwimmer.fmu"', repr(str(fmu))), "docs", "exec"), ns)
+    assert ns["period"] == PERIOD
+    assert -1e-3 < ns["speed"] < -5e-4  # the default handedness swims toward -x for +1
