@@ -279,7 +279,8 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
       file=stream)
     p(_summary_table(result, scenario), file=stream)
     for q in predictions:
-        p(f"model vs co-simulation, target {q['target'] + 1}: time to reach "
+        p(f"model vs co-simulation, target {q['target'] + 1}: time to reach from the approach "
+          f"start "
           f"{_fmt_ms(q['model_time_to_reach'])} vs {_fmt_ms(q['cosim_time_to_reach'])} ms, "
           f"max position difference {q['max_position_difference'] * 1e6:.2f} um "
           f"({100 * q['relative_position_difference']:.1f} % of "

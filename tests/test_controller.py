@@ -260,3 +260,23 @@ def test_docs_example_runs(fmu):
     exec(compile(code.replace('"dist/ChiralSwimmer.fmu"', repr(str(fmu))), "docs", "exec"), ns)
     assert ns["period"] == PERIOD
     assert -1e-3 < ns["speed"] < -5e-4  # the default handedness swims toward -x for +1
+
+
+def test_solver_failure_that_retries_cannot_fix_gives_status_failed(fmu, tmp_path):
+    """No step cuts and few Newton iterations: the first step in a strong still field
+    fails at every retry step; the demo reports status failed with the FMU's reason
+    and exits 1."""
+    from controllers.demo import run_demo
+
+    scen = write_scenario(tmp_path / "hard.json",
+                          swimmer={**COARSE, "max_step_cuts": 0, "max_newton_iterations": 4},
+                          controller={"field_min": 0.01, "field_max": 0.1})
+    out = tmp_path / "out"
+    status, _ = run_demo(scen, out, fmu=fmu, progress=False,
+                         stream=open(tmp_path / "stdout.txt", "w"))
+    assert status == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert "identification failed: doStep failed at t = 0 s" in summary["message"]
+    assert "Newton" in summary["message"]
+    assert [t["reached"] for t in summary["targets"]] == [False] * 3

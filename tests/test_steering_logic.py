@@ -345,3 +345,30 @@ def test_controllers_never_import_swimmer_fmu():
             else:
                 continue
             assert not any(n.split(".")[0] == "swimmer_fmu" for n in names), path
+
+
+def test_timeout_gives_not_reached():
+    sim, sc, model, design = make(targets=(3e-5,))
+    short = parse_scenario({"step": sc.step, "targets": [
+        {"position": 3e-5, "tolerance": 2e-6, "timeout": 0.04}],
+        "controller": {"field_min": 0.001, "field_max": 0.02}})
+    res = run_closed_loop(sim, short, model, design)
+    assert res.status == "not_reached" and "[1] not reached" in res.message
+    r = res.targets[0]
+    assert not r.reached and r.finished == pytest.approx(0.04) and r.error < -2e-6
+
+
+def test_a_step_that_fails_after_its_retries_ends_the_run_as_failed():
+    from controllers.runner import FMUStepError
+
+    class Failing(FakeCoSim):
+        def do_step(self, h):
+            if self.time >= 0.05 - 1e-12:
+                raise FMUStepError(self.time, h, h / 8, ["[ERROR] Newton did not converge"])
+            super().do_step(h)
+
+    sim, sc, model, design = make()
+    res = run_closed_loop(Failing(), sc, model, design)
+    assert res.status == "failed" and "Newton did not converge" in res.message
+    assert all(not r.reached for r in res.targets)
+    assert res.trajectory.arrays()["t"][-1] == pytest.approx(0.05)
