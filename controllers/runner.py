@@ -30,11 +30,10 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy import calloc, free
 
 __all__ = ["CoSimulation", "FMUStepError", "FMUInitError", "Trajectory", "RetryEvent",
            "OUTPUTS", "INPUTS"]
@@ -301,14 +300,17 @@ class CoSimulation:
             self._saved = None
         self._saved = self._fmu.getFMUstate()
         self.state_seconds += _time.perf_counter() - t0
+        n_attempt = len(self.log)
         try:
             self._do_step(step)
             return
         except FMICallException as exc:
             self._fmu.setFMUstate(self._saved)
             self.time = t_start
-            self.retries.append(RetryEvent(t_start, step, self._last_log(exc)))
+            self.retries.append(RetryEvent(t_start, step, self._reason(exc, n_attempt)))
         try:
+            if self.max_splits == 0:
+                raise FMUStepError(t_start, step, step, self.log[n_log:])
             self._advance_split(step / 2.0, 2, 1)
         except FMUStepError:
             self._fmu.setFMUstate(self._saved)
@@ -320,21 +322,24 @@ class CoSimulation:
         for _ in range(n):
             state = self._fmu.getFMUstate()
             t0 = self.time
+            n_attempt = len(self.log)
             try:
                 try:
                     self._do_step(h)
                 except FMICallException as exc:
                     self._fmu.setFMUstate(state)
                     self.time = t0
-                    self.retries.append(RetryEvent(t0, h, self._last_log(exc)))
+                    self.retries.append(RetryEvent(t0, h, self._reason(exc, n_attempt)))
                     if depth >= self.max_splits:
                         raise FMUStepError(t0, h, h, self.log) from None
                     self._advance_split(h / 2.0, 2, depth + 1)
             finally:
                 self._fmu.freeFMUstate(state)
 
-    def _last_log(self, exc):
-        return self.log[-1] if self.log else str(exc)
+    def _reason(self, exc, n_before):
+        """The FMU's log lines of a failed attempt, or fmpy's message if it logged none."""
+        lines = self.log[n_before:]
+        return "; ".join(lines) if lines else str(exc)
 
 
 class Trajectory:

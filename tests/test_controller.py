@@ -280,3 +280,12 @@ def test_solver_failure_that_retries_cannot_fix_gives_status_failed(fmu, tmp_pat
     assert "identification failed: doStep failed at t = 0 s" in summary["message"]
     assert "Newton" in summary["message"]
     assert [t["reached"] for t in summary["targets"]] == [False] * 3
+
+
+def test_no_retries_when_max_splits_is_zero(fmu):
+    with CoSimulation(fmu, COARSE, max_splits=0) as sim:
+        sim.set_inputs(-1.0, 0)
+        with pytest.raises(FMUStepError, match="field"):
+            sim.do_step(PERIOD / 4)
+        assert [r.step for r in sim.retries] == [PERIOD / 4]
+        assert sim.time == 0.0
