@@ -63,6 +63,36 @@ def _response(loop, w):
     return np.asarray(loop(z), complex).reshape(np.shape(w))
 
 
+def _phase_curve(loop, n=4000):
+    """Frequencies on (0, pi/dt], the response there and its unwrapped phase
+    (branch starting near -90 deg, the integrator's)."""
+    w_ny = math.pi / float(loop.dt)
+    w = np.geomspace(1e-5 * w_ny, w_ny, n)
+    resp = _response(loop, w)
+    phase = np.unwrap(np.angle(resp))
+    phase -= 2 * math.pi * round((phase[0] + math.pi / 2) / (2 * math.pi))
+    return w, resp, phase
+
+
+def _phase_crossing(loop, target, n=4000):
+    """First frequency (rad/s) where the unwrapped phase of ``loop`` falls to ``target``
+    (rad), refined by bisection; the Nyquist frequency if it ends there; else None."""
+    w, resp, phase = _phase_curve(loop, n)
+
+    def phase_at(x):
+        ph = float(np.angle(_response(loop, np.array([x]))[0]))
+        ref = float(np.interp(x, w, phase))
+        return ph + 2 * math.pi * round((ref - ph) / (2 * math.pi))
+
+    at_nyquist = abs(phase[-1] - target) < 1e-9
+    k = np.nonzero((phase[:-1] > target) & (phase[1:] <= target))[0]
+    if not k.size or (int(k[0]) == len(w) - 2 and at_nyquist):
+        return float(w[-1]) if at_nyquist else None
+    i = int(k[0])
+    return float(brentq(lambda x: phase_at(x) - target, w[i], w[i + 1],
+                        xtol=1e-13 * w[-1], rtol=1e-13))
+
+
 def discrete_margins(loop, n=4000):
     """Gain and phase margins of a sampled SISO loop ``L(z)`` with one integrator.
 
@@ -80,41 +110,23 @@ def discrete_margins(loop, n=4000):
         ``phase_margin`` (deg), ``gain_crossover`` and ``phase_crossover``
         (rad/s; NaN when absent).
     """
-    dt = float(loop.dt)
-    w_ny = math.pi / dt
-    w = np.geomspace(1e-5 * w_ny, w_ny, n)
-    resp = _response(loop, w)
+    w, resp, phase = _phase_curve(loop, n)
     mag = np.abs(resp)
-    phase = np.unwrap(np.angle(resp))
-    # the integrator starts near -90 deg; shift the unwrapped branch there
-    phase -= 2 * math.pi * round((phase[0] + math.pi / 2) / (2 * math.pi))
-
-    def refine(f, a, b):
-        return brentq(f, a, b, xtol=1e-12 * w_ny, rtol=1e-12)
-
-    def phase_at(x):
-        ph = float(np.angle(_response(loop, np.array([x]))[0]))
-        ref = float(np.interp(x, w, phase))
-        return ph + 2 * math.pi * round((ref - ph) / (2 * math.pi))
-
     out = {"gain_margin": math.inf, "phase_margin": math.inf, "gain_crossover": math.nan,
            "phase_crossover": math.nan}
     k = np.nonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))[0]
     if k.size:
         i = int(k[0])
-        wc = refine(lambda x: abs(_response(loop, np.array([x]))[0]) - 1.0, w[i], w[i + 1])
-        ph = phase_at(wc)
-        out["gain_crossover"] = wc
+        wc = brentq(lambda x: abs(_response(loop, np.array([x]))[0]) - 1.0, w[i], w[i + 1],
+                    xtol=1e-13 * w[-1], rtol=1e-13)
+        ph = float(np.angle(_response(loop, np.array([wc]))[0]))
+        ph += 2 * math.pi * round((float(np.interp(wc, w, phase)) - ph) / (2 * math.pi))
+        out["gain_crossover"] = float(wc)
         out["phase_margin"] = math.degrees(math.pi + ph)
-    k = np.nonzero((phase[:-1] > -math.pi) & (phase[1:] <= -math.pi))[0]
-    if k.size and not (int(k[0]) + 1 == len(w) - 1 and abs(phase[-1] + math.pi) < 1e-9):
-        i = int(k[0])
-        wp = refine(lambda x: phase_at(x) + math.pi, w[i], w[i + 1])
+    wp = _phase_crossing(loop, -math.pi, n)
+    if wp is not None:
         out["phase_crossover"] = wp
         out["gain_margin"] = 1.0 / abs(_response(loop, np.array([wp]))[0])
-    elif abs(phase[-1] + math.pi) < 1e-9:  # the phase reaches -180 deg at Nyquist
-        out["phase_crossover"] = w_ny
-        out["gain_margin"] = 1.0 / mag[-1]
     return out
 
 
@@ -205,21 +217,18 @@ def design_gain(lag, delay, step, phase_margin=60.0, gain_margin_min=2.0):
     if not gain_margin_min > 1.0:
         raise ValueError(f"gain_margin_min must be > 1, got {gain_margin_min!r}")
     pd = plant(lag, delay, step)
-    gm1 = discrete_margins(pd)["gain_margin"]  # critical gain of the unit-gain loop
-    k_gm = gm1 / gain_margin_min
-
-    def pm_excess(k):
-        return discrete_margins(k * pd)["phase_margin"] - phase_margin
-
-    k_hi = k_gm if math.isfinite(k_gm) else 1e3 / step
-    if pm_excess(k_hi) >= 0.0:
-        k, limited = k_hi, "gain_margin"
-    else:
-        k_lo = k_hi
-        while pm_excess(k_lo) < 0.0:
-            k_lo *= 0.5
-        k = brentq(pm_excess, k_lo, k_hi, xtol=1e-10 * k_hi, rtol=1e-12)
-        limited = "phase_margin"
+    # The phase of K Pd does not depend on K: K_pm puts the gain crossover where the
+    # plant's phase is -180 deg + PM, K_crit where it is -180 deg (at Nyquist for a
+    # sampled integrator).
+    w_pm = _phase_crossing(pd, -math.pi + math.radians(phase_margin))
+    w_pc = _phase_crossing(pd, -math.pi)
+    k_pm = 1.0 / abs(_response(pd, np.array([w_pm]))[0]) if w_pm is not None else math.inf
+    k_crit = 1.0 / abs(_response(pd, np.array([w_pc]))[0]) if w_pc is not None else math.inf
+    k_gm = k_crit / gain_margin_min
+    if not math.isfinite(min(k_pm, k_gm)):
+        raise ValueError(f"the loop never reaches the phase needed for a {phase_margin:g} deg "
+                         "phase margin or a finite gain margin: no gain limit found")
+    k, limited = (k_pm, "phase_margin") if k_pm <= k_gm else (k_gm, "gain_margin")
     m = discrete_margins(k * pd)
     poles = tuple(complex(p) for p in ct.feedback(k * pd, 1).poles())
     return Design(gain=float(k), step=float(step), lag=float(lag), delay=float(delay),
