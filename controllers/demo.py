@@ -26,6 +26,8 @@ import pathlib
 import sys
 import time as _time
 
+import numpy as np
+
 from .closed_loop import compare_with_model, run_closed_loop
 from .design import design_gain
 from .fmu import DEFAULT_FMU, FMUBuildError, ensure_fmu
@@ -134,6 +136,29 @@ def _init_error_as_scenario_error(exc, params):
     return ScenarioError("swimmer", f"the FMU refused the parameters {params}: {text}")
 
 
+def _warnings(scenario, model):
+    """Scenario settings the identified model says are hard to meet."""
+    out = []
+    v_min = model.speed_map.speed(scenario.controller.field_min)
+    hop = v_min * scenario.step
+    for i, tg in enumerate(scenario.targets, 1):
+        band = 2.0 * scenario.controller.deadband * tg.tolerance
+        if hop > band:
+            out.append(f"target {i}: one step at the slowest speed ({v_min:.3g} m/s at "
+                       f"field_min) moves {hop:.3g} m, more than the hold band "
+                       f"2 x deadband x tolerance = {band:.3g} m: the swimmer may overshoot "
+                       "and reverse; use a smaller step, tolerance above "
+                       f"{hop / (2 * scenario.controller.deadband):.3g} m, or a smaller "
+                       "field_min")
+    speeds = np.asarray(model.speed_map.speeds)
+    if np.any(np.diff(speeds) < 0) and model.reversible:
+        out.append("the identified speed does not grow with the field over "
+                   f"[{scenario.controller.field_min:g}, {scenario.controller.field_max:g}] T "
+                   f"(speeds {np.round(speeds * 1e3, 4).tolist()} mm/s): the field magnitude "
+                   "has little authority there")
+    return out
+
+
 def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream=None,
              progress=True):
     """Run the demo; returns ``(exit_status, summary dict or None)``.
@@ -202,6 +227,9 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
     ident_dostep, ident_calls = ident_sim.dostep_seconds, ident_sim.dostep_calls
     design = design_gain(model.lag, model.delay, scenario.step,
                          phase_margin=settings.phase_margin)
+    warnings = _warnings(scenario, model)
+    for w in warnings:
+        print(f"warning: {w}", file=err)
     # ---------------------------------------------------------------- closed loop
     bar.reset()
     with CoSimulation(fmu_path, params, instance_name="steering") as sim:
@@ -247,6 +275,7 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
         "model_vs_cosim_note": (
             "" if predictions else "no prediction: the identified model is not reversible"
             if not model.reversible else "no prediction: the controller learned no sign"),
+        "warnings": warnings,
         "events": [{"time": t, "event": e} for t, e in result.events],
         "retries": [{"time": r.time, "step": r.step, "message": r.message}
                     for r in result.retries],

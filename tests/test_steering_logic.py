@@ -372,3 +372,15 @@ def test_a_step_that_fails_after_its_retries_ends_the_run_as_failed():
     assert res.status == "failed" and "Newton did not converge" in res.message
     assert all(not r.reached for r in res.targets)
     assert res.trajectory.arrays()["t"][-1] == pytest.approx(0.05)
+
+
+def test_demo_warns_when_one_slow_step_jumps_the_hold_band():
+    from controllers.demo import _warnings
+
+    sim, sc, model, design = make(targets=(3e-5,))
+    assert _warnings(sc, model) == []  # 0.44 mm/s x 2.5 ms = 1.1 um < 2 um band
+    tight = parse_scenario({"step": sc.step, "targets": [
+        {"position": 3e-5, "tolerance": 5e-7, "timeout": 0.3}],
+        "controller": {"field_min": 0.001, "field_max": 0.02}})
+    (w,) = _warnings(tight, model)
+    assert w.startswith("target 1: one step at the slowest speed") and "1.11e-06 m" in w
