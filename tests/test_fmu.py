@@ -341,7 +341,7 @@ def test_a_step_from_the_wrong_time_is_refused(unzipped, md):
 
 @pytest.mark.parametrize("name, value, text", [
     ("nx", 0, "nx must be an integer >= 1, got 0"),
-    ("length", -1.0, "length must be finite and > 0, got -1.0"),
+    ("length", -1.0, "length must be in [1e-09, 1], got -1.0"),
     ("poisson_ratio", 0.7, "poisson_ratio must be in (-1, 0.5), got 0.7"),
     ("design", "tridirectional", "design must be one of"),
     ("magnetic_fraction", 0.75, "magnetic_fraction must be in (0, 0.5], got 0.75"),
@@ -357,6 +357,17 @@ def test_bad_parameters_are_refused_at_initialization_naming_the_value(
             host.step(0.0025)
         assert err.value.status == 2
         assert any("doStep refused: parameters refused" in m for _, m in host.logs)
+    finally:
+        host.close()
+
+
+def test_a_mesh_that_cannot_fit_is_refused_at_initialization(unzipped, md):
+    host = Host(unzipped, md, dict(SMALL, nx=2000, ny=400), "huge")
+    try:
+        assert any(s == 3 and "does not fit in memory" in m and "available" in m
+                   for s, m in host.logs), host.logs
+        with pytest.raises(FMICallException):
+            host.step(0.0025)
     finally:
         host.close()
 
