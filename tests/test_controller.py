@@ -128,7 +128,7 @@ def test_solver_failure_is_retried_with_halved_steps(fmu):
 
 
 def test_refused_parameters_raise_with_the_fmu_reason(fmu):
-    with pytest.raises(FMUInitError, match=r"length must be finite and > 0, got -1"):
+    with pytest.raises(FMUInitError, match=r"parameters refused: length must be .*, got -1"):
         CoSimulation(fmu, {**COARSE, "length": -1.0})
 
 
