@@ -30,6 +30,7 @@ __all__ = ["ClosedLoopResult", "run_closed_loop", "compare_with_model", "make_co
 STATUSES = ("reached", "not_reached", "not_steerable", "failed")
 _X = OUTPUTS.index("position.x")
 _POS = slice(_X, _X + 3)
+_THETA = OUTPUTS.index("theta_max")
 
 
 @dataclass
@@ -116,7 +117,8 @@ def run_closed_loop(cosim, scenario, model, design, *, progress=None):
             break
         hold = settings.deadband * target.tolerance
         resume = (settings.deadband + settings.hysteresis) * target.tolerance
-        cmd = ctrl.update(t, x, target.position, hold_within=hold, resume_beyond=resume)
+        cmd = ctrl.update(t, x, target.position, hold_within=hold, resume_beyond=resume,
+                          theta=float(rel[_THETA]))
         if cmd.mode == "stopped":
             traj.append(t, cmd.field, 0, rel, target.position, seq.index, "stopped")
             seq.abandon(t, x)

@@ -10,7 +10,9 @@ output: centroid x)::
 Experiments (:func:`identify`), all on one FMU instance through
 :class:`controllers.runner.CoSimulation`, sampled at ``sample_step``:
 
-1. the field held still (direction 0) at ``field_max`` for the twist time; the
+1. the field held still (direction 0) at ``field_max`` for the twist time, and
+   on by half periods until the maximum twist has settled
+   (:func:`controllers.steering.twist_settled`, at most 5 x the twist time); the
    FMU state is saved there (``getFMUstate``);
 2. for each field level (geometric between ``field_min`` and ``field_max``),
    from that saved state: direction +1 for ``settle + measure`` periods. The
@@ -36,11 +38,12 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .runner import OUTPUTS
-from .steering import SpeedMap
+from .steering import SpeedMap, twist_settled
 
 __all__ = ["IdentifiedModel", "ChangeResponse", "identify", "fit_lag", "ramp_response"]
 
 _X = OUTPUTS.index("position.x")
+_THETA = OUTPUTS.index("theta_max")
 
 
 @dataclass(frozen=True)
@@ -167,8 +170,11 @@ def fit_lag(t, x, v_before, v_after, max_time):
     return float(best.x[0]), float(best.x[1]), rms
 
 
-def _run(cosim, field_, direction, duration, sample_step):
-    """Hold the inputs for ``duration``; returns times (s) and x (m) from the start."""
+def _run(cosim, field_, direction, duration, sample_step, theta=None):
+    """Hold the inputs for ``duration``; returns times (s) and x (m) from the start.
+
+    ``theta``, a list, receives ``(time, theta_max)`` of every sample.
+    """
     n = max(1, int(round(duration / sample_step)))
     h = duration / n
     t0, x0 = cosim.time, cosim.outputs()[_X]
@@ -176,8 +182,11 @@ def _run(cosim, field_, direction, duration, sample_step):
     cosim.set_inputs(field_, direction)
     for _ in range(n):
         cosim.do_step(h)
+        y = cosim.outputs()
         ts.append(cosim.time - t0)
-        xs.append(cosim.outputs()[_X] - x0)
+        xs.append(y[_X] - x0)
+        if theta is not None:
+            theta.append((cosim.time, y[_THETA]))
     return np.array(ts), np.array(xs)
 
 
@@ -193,8 +202,8 @@ def identify(cosim, *, field_min, field_max, levels, period, twist_time, sample_
     Parameters
     ----------
     cosim : controllers.runner.CoSimulation
-        Initialized at t = 0; it ends at ``twist_time`` in the twisted state
-        (restored).
+        Initialized at t = 0; it ends in the twisted state (restored), at
+        ``twist_time`` or later if the twist had not settled.
     field_min, field_max : float
         Field range, T.
     levels : int
@@ -221,8 +230,13 @@ def identify(cosim, *, field_min, field_max, levels, period, twist_time, sample_
     run_time = (settle + measure) * period
     n_exp = len(fields) + (2 if len(fields) > 1 else 1)
     done = 0
+    twist = []
     if twist_time > 0.0:
-        _run(cosim, field_max, 0, twist_time, sample_step)
+        _run(cosim, field_max, 0, twist_time, sample_step, twist)
+        while (cosim.time < 5.0 * twist_time * (1 - 1e-9)
+               and not twist_settled([a for a, _ in twist], [b for _, b in twist],
+                                     0.5 * period)):
+            _run(cosim, field_max, 0, 0.5 * period, sample_step, twist)
     twisted = cosim.get_state()
     forward, starts, reversals = [], [], []
     after_forward = {}

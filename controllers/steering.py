@@ -6,8 +6,13 @@ rotation ``direction`` (-1, 0, +1) and the field magnitude in
 target. Its phases (``Command.mode``):
 
 ``twist``
-    The field is held still (direction 0) at ``field_max`` for ``twist_time``:
-    the bidirectional film needs the static field to form its twist first.
+    The field is held still (direction 0) at ``field_max``: the bidirectional
+    film needs the static field to form its twist first. The hold lasts at least
+    ``twist_time`` and, when the maximum twist is measured (the FMU's
+    ``theta_max``), until it changes by less than ``twist_tolerance`` (relative,
+    1e-3 rad at least) over half a period, :func:`twist_settled`; at most
+    ``5 * twist_time`` (then the controller goes on and logs that the twist was
+    still changing).
 ``probe``
     Direction +1 at ``field_min`` for ``probe_time``; the sign ``sigma`` of the
     mean x-velocity over the second half of the probe is the learned relation
@@ -44,7 +49,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SpeedMap", "SteeringController", "Command", "TargetSequence", "TargetResult"]
+__all__ = ["SpeedMap", "SteeringController", "Command", "TargetSequence", "TargetResult",
+           "twist_settled"]
+
+
+def twist_settled(times, thetas, window, tolerance=0.01):
+    """True when the maximum twist changed by at most ``tolerance`` (relative; 1e-3 rad
+    at least) over the last ``window`` s of the samples; False if they span less.
+
+    Parameters
+    ----------
+    times, thetas : sequences of float
+        Sample times (s, increasing) and maximum twist (rad).
+    window : float
+        s (> 0).
+    tolerance : float
+        Relative change allowed.
+    """
+    if len(times) < 2 or times[-1] - times[0] < window * (1 - 1e-9):
+        return False
+    recent = thetas[bisect.bisect_left(times, times[-1] - window * (1 + 1e-9)):]
+    change = max(recent) - min(recent)
+    return change <= max(tolerance * abs(thetas[-1]), 1e-3)
 
 
 @dataclass(frozen=True)
@@ -128,6 +154,9 @@ class SteeringController:
         Time after a reversal at which the response is checked, s (> 0).
     check_window : float
         Averaging window of that check (ends at the check), s (> 0, <= check_delay).
+    twist_tolerance : float
+        Relative change of the maximum twist over half a period below which the
+        twist counts as formed (> 0).
     min_response : float
         Fraction of the mapped speed the swimmer must reach in the expected
         direction for the probe and the reversal checks to pass, in (0, 1).
@@ -146,7 +175,7 @@ class SteeringController:
 
     def __init__(self, *, field_min, field_max, speed_map, gain, period, twist_time,
                  probe_time, check_delay, check_window, min_response=0.25, sigma=None,
-                 moving_direction=0):
+                 moving_direction=0, twist_tolerance=0.01):
         if not (0.0 < field_min <= field_max and math.isfinite(field_max)):
             raise ValueError(f"need 0 < field_min <= field_max (T), got {field_min!r}, "
                              f"{field_max!r}")
@@ -163,6 +192,8 @@ class SteeringController:
             raise ValueError(f"sigma must be None, -1 or +1, got {sigma!r}")
         if moving_direction not in (-1, 0, 1):
             raise ValueError(f"moving_direction must be -1, 0 or +1, got {moving_direction!r}")
+        if not (math.isfinite(twist_tolerance) and twist_tolerance > 0.0):
+            raise ValueError(f"twist_tolerance must be finite and > 0, got {twist_tolerance!r}")
         if not 0.0 < min_response < 1.0:
             raise ValueError(f"min_response must be in (0, 1), got {min_response!r}")
         self.field_min, self.field_max = float(field_min), float(field_max)
@@ -170,6 +201,9 @@ class SteeringController:
         self.gain = float(gain)
         self.period = float(period)
         self.twist_time = float(twist_time)
+        self.twist_tolerance = float(twist_tolerance)
+        self.twist_formed = twist_time == 0.0
+        self._theta = []
         self.probe_time = float(probe_time)
         self.check_delay = float(check_delay)
         self.check_window = float(check_window)
@@ -222,7 +256,7 @@ class SteeringController:
 
     # ------------------------------------------------------------ the law
 
-    def update(self, t, x, target=None, *, hold_within=None, resume_beyond=None):
+    def update(self, t, x, target=None, *, hold_within=None, resume_beyond=None, theta=None):
         """Inputs for the step that starts at time ``t``.
 
         Parameters
@@ -235,6 +269,8 @@ class SteeringController:
             Active target position, m (``None``: no target, hold).
         hold_within, resume_beyond : float
             Deadband (m) and resume threshold (m, >= hold_within) for the target.
+        theta : float, optional
+            Measured maximum twist, rad (used to end the twist hold).
 
         Returns
         -------
@@ -245,8 +281,21 @@ class SteeringController:
         eps = self._eps
         if self.mode == "stopped":
             return self._command(0, self._field, "stopped")
-        if t < self.twist_time - eps:
-            return self._command(0, self.field_max, "twist")
+        if not self.twist_formed:
+            if theta is not None:
+                self._theta.append(float(theta))
+            if t < self.twist_time - eps:
+                return self._command(0, self.field_max, "twist")
+            n = len(self._theta)
+            settled = n == 0 or twist_settled(self._t[-n:], self._theta, 0.5 * self.period,
+                                              self.twist_tolerance)
+            if not settled and t < 5.0 * self.twist_time - eps:
+                return self._command(0, self.field_max, "twist")
+            self.twist_formed = True
+            what = ("twist formed" if settled else
+                    "twist still changing at the longest hold (5 x twist_time), going on")
+            self.events.append((t, what + (f": theta_max = {self._theta[-1]:.4g} rad"
+                                           if n else " (not measured)")))
         if self.sigma is None:
             if self._probe_start is None:
                 self._probe_start = t

@@ -20,7 +20,7 @@ from controllers.design import ModelPlant, design_gain, discrete_margins, plant
 from controllers.identification import fit_lag, identify, ramp_response
 from controllers.runner import OUTPUTS
 from controllers.scenario import parse_scenario
-from controllers.steering import SpeedMap, SteeringController, TargetSequence
+from controllers.steering import SpeedMap, SteeringController, TargetSequence, twist_settled
 from controllers.scenario import Target
 
 PERIOD = 0.01
@@ -34,10 +34,12 @@ def g_true(b):
 class FakeCoSim:
     """A plain-Python stand-in for CoSimulation (see the module docstring)."""
 
-    def __init__(self, sigma=-1, lag=4e-4, delay=2e-4, reversible=True, substeps=50):
+    def __init__(self, sigma=-1, lag=4e-4, delay=2e-4, reversible=True, substeps=50,
+                 twist=lambda t: 0.0):
         self.sigma, self.lag, self.delay = sigma, lag, delay
         self.reversible = reversible
         self.substeps = substeps
+        self.twist = twist  # theta_max (rad) against time
         self.time = 0.0
         self.x = 50e-6
         self.v = 0.0
@@ -79,6 +81,7 @@ class FakeCoSim:
         y = np.zeros(len(OUTPUTS))
         y[OUTPUTS.index("position.x")] = self.x
         y[OUTPUTS.index("velocity.x")] = self.v
+        y[OUTPUTS.index("theta_max")] = self.twist(self.time)
         return y
 
     def get_state(self):
@@ -384,3 +387,32 @@ def test_demo_warns_when_one_slow_step_jumps_the_hold_band():
         "controller": {"field_min": 0.001, "field_max": 0.02}})
     (w,) = _warnings(tight, model)
     assert w.startswith("target 1: one step at the slowest speed") and "1.11e-06 m" in w
+
+
+def test_twist_settled():
+    t = [0.0, 0.0025, 0.005, 0.0075]
+    assert twist_settled(t, [0.0, 3.0, 3.01, 3.02], 0.005)  # 0.02 rad <= 1 % of 3.02
+    assert not twist_settled(t, [0.0, 2.0, 2.5, 3.0], 0.005)
+    assert not twist_settled(t[:2], [0.0, 3.0], 0.005)  # window not covered yet
+    assert twist_settled(t, [0.0, 1e-9, 2e-9, 3e-9], 0.005)  # no twist at all (1e-3 rad)
+
+
+def test_twist_hold_lasts_until_the_twist_has_formed():
+    """A slowly forming twist (time constant 8 ms): the hold goes past the minimum
+    2 periods until theta_max settles; one that never settles ends at 5 x."""
+    slow = {"twist": lambda t: math.pi * (1 - math.exp(-t / 8e-3))}
+    sim, sc, model, design = make(slow, targets=(3e-5,))
+    res = run_closed_loop(sim, sc, model, design)
+    a = res.trajectory.arrays()
+    twist_end = a["t"][np.argmax(a["mode"] != "twist")]
+    # change over the last half period pi exp(-t/8ms) (exp(5/8) - 1) <= 1 % of theta(t)
+    expected = 8e-3 * math.log((math.exp(5 / 8) - 1) / 0.01 + 1)
+    assert expected - sc.step <= twist_end <= expected + 2 * sc.step
+    assert any(e.startswith("twist formed: theta_max = 3.1") for _, e in res.events)
+    assert res.status == "reached"
+    ramp = {"twist": lambda t: 100.0 * t}
+    sim, sc, model, design = make(ramp, targets=(3e-5,))
+    res = run_closed_loop(sim, sc, model, design)
+    a = res.trajectory.arrays()
+    assert a["t"][np.argmax(a["mode"] != "twist")] == pytest.approx(0.1)  # 5 x 2 periods
+    assert any("twist still changing" in e for _, e in res.events)
