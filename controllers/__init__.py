@@ -2,4 +2,14 @@
 
 This package never imports :mod:`swimmer_fmu`: it talks to the FMU as any
 co-simulation host would.
+
+Modules: :mod:`~controllers.scenario` (JSON scenarios, strict validation),
+:mod:`~controllers.runner` (fmpy step loop with state rollback and retries),
+:mod:`~controllers.steering` (the controller and the target bookkeeping),
+:mod:`~controllers.identification` (low-order model from FMU step responses),
+:mod:`~controllers.design` (python-control gain design, margins, model plant),
+:mod:`~controllers.closed_loop` (the closed loop and its model prediction),
+:mod:`~controllers.plotting`, :mod:`~controllers.fmu` (build when stale) and
+:mod:`~controllers.demo` (``python -m controllers.demo``). User guide:
+``docs/controller.md``.
 """
