@@ -331,7 +331,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(
         prog="python -m controllers.demo",
         description="Steer the ChiralSwimmer FMU to target positions by reversing the field "
-                    "rotation and setting its magnitude (co-simulated with fmpy).")
+                    "rotation and setting its magnitude (co-simulated with fmpy).",
+        epilog="Exit status: 0 every target reached; 1 otherwise (not reached, not steerable, "
+               "failed, or the FMU could not be built); 2 bad scenario or arguments (nothing "
+               "written). Scenario format and outputs: docs/controller.md.")
     ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO), metavar="FILE",
                     help="scenario JSON file (default: %(default)s)")
     ap.add_argument("--out", default="results", metavar="DIR",
