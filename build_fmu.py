@@ -23,6 +23,7 @@ The FMU needs, on the machine that runs it, a Python 3 with numpy and scipy
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
@@ -71,9 +72,10 @@ def fmi_unit(unit):
 
 
 def variable_tables():
-    """({Real name: FMI unit}, {Real name: exact start text}) of the FMU's variables."""
+    """({Real name: FMI unit}, {Real name: exact start text}, {name: (min, max)})."""
     sys.path.insert(0, str(HERE))
     try:
+        from swimmer_fmu.params import VARIABLE
         from swimmer_fmu.slave import INPUTS, OUTPUTS, PARAMETERS
     finally:
         sys.path.pop(0)
@@ -83,7 +85,18 @@ def variable_tables():
     # pythonfmu writes starts with 16 digits, which does not round-trip every double
     starts = {name: repr(float(start)) for name, kind, _, start, _ in INPUTS if kind is float}
     starts.update({v.name: repr(float(v.default)) for v in PARAMETERS if v.kind is float})
-    return units, starts
+    # FMI min/max are inclusive; an open bound of the table (e.g. poisson_ratio < 0.5) is
+    # written as its limit, the description says whether it is included
+    bounds = {}
+    for v in PARAMETERS:
+        if v.kind in (float, int):
+            conv = float if v.kind is float else int
+            lo = conv(v.lower) if math.isfinite(v.lower) else None
+            hi = conv(v.upper) if math.isfinite(v.upper) else None
+            bounds[v.name] = (lo, hi)
+    bounds["field"] = (0.0, VARIABLE["field"].upper)
+    bounds["direction"] = (-1, 1)
+    return units, starts, bounds
 
 
 def bundle_name():
@@ -120,7 +133,7 @@ def variables_markdown():
     return "\n".join(rows) + "\n"
 
 
-def complete_model_description(xml_text, units, starts):
+def complete_model_description(xml_text, units, starts, bounds=None):
     """modelDescription.xml with units, ModelStructure and checks; (text, problems)."""
     root = ET.fromstring(xml_text)
     problems = []
@@ -154,6 +167,13 @@ def complete_model_description(xml_text, units, starts):
                 real.set("unit", units[name])
             if name in starts:
                 real.set("start", starts[name])
+        typed = real if real is not None else sv.find("Integer")
+        if typed is not None and bounds and name in bounds:
+            lo, hi = bounds[name]
+            if lo is not None:
+                typed.set("min", repr(lo))
+            if hi is not None:
+                typed.set("max", repr(hi))
 
     outputs = [sv.get("name") for sv in variables if sv.get("causality") == "output"]
     knowns = [sv.get("name") for sv in variables
@@ -187,7 +207,7 @@ def build(out):
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     name = bundle_name()
-    units, starts = variable_tables()
+    units, starts, bounds = variable_tables()
     with tempfile.TemporaryDirectory(prefix="chiral_swimmer_build_") as tmp:
         tmp = Path(tmp)
         bundle = tmp / "src" / name
@@ -206,7 +226,7 @@ def build(out):
                 data = zin.read(item.filename)
                 if item.filename == "modelDescription.xml":
                     text, problems = complete_model_description(data.decode("utf-8"), units,
-                                                                starts)
+                                                                starts, bounds)
                     data = text.encode("utf-8")
                 zout.writestr(item.filename, data)
     from fmpy.validation import validate_fmu

@@ -18,7 +18,7 @@ def test_readme_opens_with_main_job_and_test_commands():
     shell = re.findall(r"```(?:sh|bash|shell|console)?\n(.*?)```", README.read_text(), re.S)
     main, tests = shell[0].strip(), shell[1].strip()
     assert "\n" not in main and "\n" not in tests
-    assert "python -m swimmer_fmu simulate" in main
+    assert "python -m controllers.demo" in main
     assert tests.endswith("python -m pytest")
     ci = (README.parent / ".ci" / "run").read_text()
     assert tests in ci
