@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import pathlib
 import sys
 import time as _time
@@ -159,6 +160,36 @@ def _warnings(scenario, model):
     return out
 
 
+def _check_out_dir(out_dir):
+    """Why results cannot be written into ``out_dir`` ("" if they can), found before the
+    work: the directory is created if missing and a file is created and removed in it."""
+    import tempfile
+
+    out = pathlib.Path(out_dir)
+    if out.exists() and not out.is_dir():
+        return "exists and is not a directory"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return f"cannot write there ({exc.strerror or exc})"
+    return ""
+
+
+def atomic_write_text(path, text):
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream=None,
              progress=True):
     """Run the demo; returns ``(exit_status, summary dict or None)``.
@@ -173,6 +204,10 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
         scenario = load_scenario(scenario_path)
     except ScenarioError as exc:
         print(f"error: scenario {scenario_path}: {exc}", file=err)
+        return 2, None
+    problem = _check_out_dir(out_dir)
+    if problem:
+        print(f"error: --out {out_dir}: {problem}", file=err)
         return 2, None
     build_seconds = 0.0
     try:
@@ -215,7 +250,7 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
         print(f"error: {message}", file=err)
         out = pathlib.Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(_clean({
+        atomic_write_text(out / "summary.json", json.dumps(_clean({
             "status": "failed", "message": message, "design": design_name,
             "scenario": str(scenario.source), "fmu": str(fmu_path), "targets": [
                 {"position": t.position, "reached": False, "time_to_reach": None,
@@ -294,7 +329,7 @@ def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream
         },
     }
     summary = _clean(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     # ---------------------------------------------------------------- report
     p = print
     p(f"\n{design_name} swimmer, scenario {scenario.source}", file=stream)

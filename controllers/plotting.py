@@ -3,6 +3,8 @@ velocity, direction and field magnitude against time."""
 
 from __future__ import annotations
 
+import os
+
 import math
 
 import numpy as np
@@ -61,5 +63,13 @@ def plot_steering(result, scenario, path, predictions=(), title=None):
     ax[3].set_xlabel("time (ms)")
     fig.suptitle(title or f"steering: {result.status}", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    # atomic: a temporary file in the same directory, then a rename
+    path = os.fspath(path)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        fig.savefig(tmp, dpi=110, format=os.path.splitext(path)[1].lstrip(".") or "png")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     plt.close(fig)

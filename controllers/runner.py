@@ -24,6 +24,7 @@ the fraction spent outside ``doStep`` (controller, recording, state saving, fmpy
 from __future__ import annotations
 
 import csv
+import os
 import shutil
 import tempfile
 import time as _time
@@ -385,9 +386,16 @@ class Trajectory:
         return out
 
     def to_csv(self, path):
-        """Write the record as CSV with a ``name_unit`` header."""
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow([f"{n}_{u}" if u != "-" else n for n, u in self.COLUMNS])
-            for row in self._rows:
-                w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
+        """Write the record as CSV with a ``name_unit`` header (atomically: a temporary
+        file in the same directory, then a rename)."""
+        tmp = f"{path}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow([f"{n}_{u}" if u != "-" else n for n, u in self.COLUMNS])
+                for row in self._rows:
+                    w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)

@@ -158,3 +158,52 @@ def test_ensure_fmu_builds_when_missing_or_stale(tmp_path):
     fmu.unlink()
     with pytest.raises(FMUBuildError, match="failed with exit code 3:\nboom"):
         ensure_fmu(fmu, root)
+
+
+@pytest.mark.parametrize("make", [
+    lambda tmp: "/proc/no-such-dir/results",      # cannot be created
+    lambda tmp: str(_a_file(tmp)),                # exists and is a file
+])
+def test_demo_refuses_an_unwritable_out_dir_before_any_work(tmp_path, make, capsys,
+                                                          monkeypatch):
+    import controllers.demo as demo
+
+    def refuse(*a, **k):
+        raise AssertionError("the demo started the work before refusing --out")
+
+    monkeypatch.setattr(demo, "ensure_fmu", refuse)
+    out = make(tmp_path)
+    status, summary = run_demo(DEFAULT_SCENARIO, out, progress=False)
+    assert status == 2 and summary is None
+    assert "--out" in capsys.readouterr().err
+
+
+def _a_file(tmp):
+    f = tmp / "results"
+    f.write_text("not a directory")
+    return f
+
+
+def test_demo_writes_its_files_atomically(tmp_path, monkeypatch):
+    from controllers.demo import atomic_write_text
+
+    target = tmp_path / "summary.json"
+    target.write_text("previous")
+
+    class Boom(Exception):
+        pass
+
+    import pathlib
+
+    real = pathlib.Path.write_text
+
+    def broken(self, text, *a, **k):
+        real(self, text[:3])
+        raise Boom()
+
+    monkeypatch.setattr(pathlib.Path, "write_text", broken)
+    with pytest.raises(Boom):
+        atomic_write_text(target, "{\"status\": \"reached\"}")
+    monkeypatch.setattr(pathlib.Path, "write_text", real)
+    assert target.read_text() == "previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
