@@ -162,19 +162,25 @@ def _warnings(scenario, model):
 
 def _check_out_dir(out_dir):
     """Why results cannot be written into ``out_dir`` ("" if they can), found before the
-    work: the directory is created if missing and a file is created and removed in it."""
+    work and without creating anything: the directory, or the nearest existing folder
+    above it (where it would be created), must be a directory in which a file can be
+    created (tried for real, then removed)."""
     import tempfile
 
-    out = pathlib.Path(out_dir)
+    out = pathlib.Path(out_dir).absolute()
     if out.exists() and not out.is_dir():
         return "exists and is not a directory"
+    base = out
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        return f"{base} is not a directory"
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=base)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        return f"cannot write there ({exc.strerror or exc})"
+        return f"cannot write into {base} ({exc.strerror or exc})"
     return ""
 
 

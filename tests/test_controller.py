@@ -234,7 +234,7 @@ def test_unidirectional_design_is_not_steerable(fmu, tmp_path):
     ({"nx": 2.5}, "swimmer.nx", "must be an integer, got float 2.5"),
     ({"length": "long"}, "swimmer.length", "must be a number (m), got str"),
     ({"frequency": 0.0}, "swimmer.frequency", "must be > 0 Hz"),
-    ({"length": -1e-4}, "swimmer.length", "refused by the FMU"),
+    ({"length": -1e-4}, "swimmer.length", "must be in [1e-09, 1.0] (m), got -0.0001"),  # the FMU's min/max
     ({"design": "tridirectional"}, "swimmer.design", "refused by the FMU"),
 ])
 def test_bad_swimmer_parameters_exit_2_and_write_nothing(fmu, tmp_path, capsys, swimmer, key,
