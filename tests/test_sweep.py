@@ -137,6 +137,19 @@ def test_cli_bad_spec_exits_2_naming_the_key(tmp_path, capsys):
     assert not (tmp_path / "out").exists()               # nothing was run
 
 
+def test_cli_unwritable_out_exits_2_before_any_point(tmp_path, capsys):
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"base": {"design": "unidirectional", "nx": 4, "ny": 1},
+                                "points": [{}]}))
+    assert main(["sweep", str(spec), "--out", "/proc/no-such/out"]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "cannot write" in err
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["sweep", str(spec), "--out", str(blocker / "out")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+
+
 # ------------------------------------------------------------- running
 
 def test_failing_point_is_recorded_and_the_others_finish(one_worker):
