@@ -36,6 +36,10 @@ def main():
     ap.add_argument("--warmup", type=int, default=2, help="periods before timing (default 2)")
     ap.add_argument("--nx", type=int, default=None, help="mesh cells along x (default: FMU's)")
     ap.add_argument("--ny", type=int, default=None, help="mesh cells across (default: FMU's)")
+    ap.add_argument("--step", type=float, default=None,
+                    help="communication step, s (default: the DefaultExperiment's); one that "
+                         "is not a multiple of period / steps_per_period makes the FMU take "
+                         "shorter internal steps to land on it")
     args = ap.parse_args()
 
     tmp = tempfile.mkdtemp(prefix="bench_fmu_")
@@ -43,7 +47,7 @@ def main():
     subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", fmu_path],
                    check=True, capture_output=True)
     md = read_model_description(fmu_path)
-    h = float(md.defaultExperiment.stepSize)
+    h = args.step if args.step is not None else float(md.defaultExperiment.stepSize)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     over = {k: v for k, v in (("nx", args.nx), ("ny", args.ny)) if v is not None}
     p = SwimmerParameters(**over)

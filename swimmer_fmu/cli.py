@@ -123,9 +123,10 @@ def _add_parameter_options(p):
                        dest=v.name,
                        help=f"{v.description} ({_unit_text(v)}, {v.range_text}; default "
                             f"{_fmt_default(v.default)})")
-    v = VARIABLE["mesh_grading"]
-    g.add_argument(v.cli_option, choices=v.choices, dest=v.name,
-                   help=f"{v.description} (default {v.default})")
+    for v in VARIABLES:
+        if v.group == "numerical" and v.kind is str:
+            g.add_argument(v.cli_option, choices=v.choices, dest=v.name,
+                           help=f"{v.description} (default {v.default})")
 
 
 def build_parser():
@@ -245,8 +246,9 @@ def _build_params(args, parser):
     """SwimmerParameters from the parsed options (parser.error on a bad combination)."""
     given = {v.name: getattr(args, v.name) for v in _PHYSICAL + _NUMERICAL
              if getattr(args, v.name) is not None}
-    if args.mesh_grading is not None:
-        given["mesh_grading"] = args.mesh_grading
+    for v in VARIABLES:
+        if v.group == "numerical" and v.kind is str and getattr(args, v.name) is not None:
+            given[v.name] = getattr(args, v.name)
     fn, mn = args.fluid_number, args.magnetic_number
     try:
         if fn is None and mn is None:

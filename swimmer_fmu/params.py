@@ -56,10 +56,11 @@ import numbers
 from dataclasses import dataclass
 
 __all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
-           "MESH_GRADINGS"]
+           "MESH_GRADINGS", "INTEGRATORS"]
 
 DESIGNS = ("bidirectional", "unidirectional")
 MESH_GRADINGS = ("uniform", "cosine")
+INTEGRATORS = ("corotating", "backward_euler")
 
 
 def _range_text(lo, lo_in, hi, hi_in):
@@ -228,8 +229,13 @@ VARIABLES = (
              "fluid traction is singular", group="numerical", choices=MESH_GRADINGS,
              option="--grading"),
     Variable("steps_per_period", int, 6, "1",
-             "time steps per field period (>= 32 for production)", group="numerical",
+             "time steps per field period (the periodic state does not depend on it; "
+             "transients are first order in it: use 16-32 to resolve them)", group="numerical",
              lower=4),
+    Variable("integrator", str, "corotating", "",
+             "time integrator: backward Euler in the frame turning with the field "
+             "(corotating: the periodic state does not depend on the step) or in the "
+             "laboratory frame (backward_euler)", group="numerical", choices=INTEGRATORS),
     Variable("newton_tol", float, 1e-8, "",
              "relative residual tolerance of the Newton iterations", group="numerical",
              lower=0.0, upper=1e-2, upper_inclusive=True),
@@ -295,7 +301,9 @@ class SwimmerParameters:
     mesh_grading : {'uniform', 'cosine'}
         Grid spacing (cosine: refined toward the edges, see :mod:`swimmer_fmu.mesh`).
     steps_per_period : int
-        Time steps per field period (>= 4; DESIGN asks >= 32 for production).
+        Time steps per field period (>= 4). The default corotating integrator gives a
+        periodic state that does not depend on it; transients are first order in the
+        step, so use 16-32 to resolve them.
     newton_tol : float
         Relative residual tolerance of the Newton iterations, in (0, 1e-2].
     max_newton_iterations : int
@@ -330,6 +338,7 @@ class SwimmerParameters:
     ny: int = _default("ny")
     mesh_grading: str = _default("mesh_grading")
     steps_per_period: int = _default("steps_per_period")
+    integrator: str = _default("integrator")
     newton_tol: float = _default("newton_tol")
     max_newton_iterations: int = _default("max_newton_iterations")
     max_step_cuts: int = _default("max_step_cuts")
@@ -490,7 +499,7 @@ class SwimmerParameters:
             ``magnetic_fraction``, ``length_to_width`` (L/W), ``width_to_thickness``
             (W/h), ``poisson_ratio`` (floats), and the non-physical settings that
             must also match: ``design``, ``phi0``, ``imperfection``, ``nx``, ``ny``,
-            ``mesh_grading``, ``steps_per_period``.
+            ``mesh_grading``, ``steps_per_period``, ``integrator``.
         """
         return {
             "fluid_number": self.fluid_number,
@@ -507,6 +516,7 @@ class SwimmerParameters:
             "ny": self.ny,
             "mesh_grading": self.mesh_grading,
             "steps_per_period": self.steps_per_period,
+            "integrator": self.integrator,
         }
 
     # ------------------------------------------------------------------ construction

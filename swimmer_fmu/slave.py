@@ -84,8 +84,10 @@ OUTPUTS = (
 PARAMETERS = tuple(v for v in VARIABLES if v.name != "field")
 
 #: DefaultExperiment: the default bidirectional film in water, turning from t = 0,
-#: twenty field periods (it swims about 1.5 film lengths toward -x).
-DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=0.2, step_size=0.0025)
+#: twenty field periods (it swims about 1.5 film lengths toward -x), sampled twice a
+#: period: the step is a multiple of the internal step (period / steps_per_period), so
+#: the FMU takes no shorter internal steps than Swimmer.advance would.
+DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=0.2, step_size=0.005)
 
 _KINDS = {float: Real, int: Integer, str: String}
 

@@ -62,6 +62,7 @@ except ImportError:  # pragma: no cover
 
 from . import magnetics
 from .mesh import film_mesh
+from .params import INTEGRATORS as _PARAM_INTEGRATORS
 from .params import SwimmerParameters, is_real_number
 from .shell import ShellModel, rotation_update
 from .stokes import single_layer_matrix, traction_force_matrix
@@ -71,7 +72,7 @@ __all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceErr
 
 #: Time integrators: backward Euler in the frame that turns with the field about the
 #: x-axis (default), or in the laboratory frame (the original scheme).
-INTEGRATORS = ("corotating", "backward_euler")
+INTEGRATORS = _PARAM_INTEGRATORS
 
 
 class SwimmerConvergenceError(RuntimeError):
@@ -438,10 +439,11 @@ class Swimmer:
     ----------
     params : SwimmerParameters
         Physical parameters, mesh and solver settings (SI units).
-    integrator : {'corotating', 'backward_euler'}
+    integrator : {'corotating', 'backward_euler'}, optional
         Time integrator (:meth:`_try_step`): backward Euler in the frame turning
-        with the field (default; the periodic state is then independent of the
-        step size) or in the laboratory frame (the original scheme).
+        with the field (the periodic state is then independent of the step size)
+        or in the laboratory frame (the original scheme). Default: the
+        parameters' ``integrator`` (itself 'corotating' by default).
     blas_threads : int or None
         BLAS threads while stepping (threadpoolctl, if installed); default 1,
         which keeps a step steady when other processes load the cores. None
@@ -453,13 +455,15 @@ class Swimmer:
     processes). Nothing is printed; long runs report through ``callback``.
     """
 
-    def __init__(self, params: SwimmerParameters, *, integrator="corotating", blas_threads=1):
+    def __init__(self, params: SwimmerParameters, *, integrator=None, blas_threads=1):
         if blas_threads is not None and (isinstance(blas_threads, bool) or
                                          not isinstance(blas_threads, (int, np.integer))
                                          or blas_threads < 1):
             raise ValueError(f"blas_threads must be None or an integer >= 1, "
                              f"got {blas_threads!r}")
         self.blas_threads = None if blas_threads is None else int(blas_threads)
+        if integrator is None:
+            integrator = getattr(params, "integrator", "corotating")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         self.integrator = integrator

@@ -60,4 +60,4 @@ def test_readme_fmu_example_runs(tmp_path, monkeypatch):
     ns = {}
     exec(compile(code.replace("print(", "(lambda *a: None)("), "README", "exec"), ns)
     speed = ns["res"]["period_speed"][-1]
-    assert speed == pytest.approx(-7.7e-4, rel=0.02)
+    assert speed == pytest.approx(-7.9e-4, rel=0.02)

@@ -165,3 +165,17 @@ def test_run_period_speeds_match_the_recorder_and_mean_velocity():
     x = out.centroid[:, 0]
     spp = p.steps_per_period
     np.testing.assert_allclose(out.period_speeds, np.diff(x[::spp]) / p.period, rtol=1e-9)
+
+
+def test_integrator_comes_from_the_parameters_unless_given():
+    p = uni()
+    assert Swimmer(p).integrator == "corotating"
+    q = p.replace(integrator="backward_euler")
+    assert Swimmer(q).integrator == "backward_euler"
+    assert Swimmer(q, integrator="corotating").integrator == "corotating"
+    with pytest.raises(ValueError, match="integrator"):
+        p.replace(integrator="rk4")
+    a, b = Swimmer(p), Swimmer(q)
+    a.advance(0.5 * p.period, direction=1)
+    b.advance(0.5 * p.period, direction=1)
+    assert not np.array_equal(a.positions, b.positions)   # it is really used
