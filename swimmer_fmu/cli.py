@@ -597,20 +597,16 @@ def _check_output_path(parser, opt, path):
     permission bit or a read-only mount is not enough to know); ``path`` must not be
     a directory.
     """
-    import tempfile
+    from ._files import write_problem
 
     parent = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(parent):
         parser.error(f"argument {opt}: directory {parent!r} of {path!r} does not exist")
     if os.path.isdir(path):
         parser.error(f"argument {opt}: {path!r} is a directory, expected a file name")
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        parser.error(f"argument {opt}: cannot write into directory {parent!r} of {path!r} "
-                     f"({exc.strerror or exc})")
+    problem = write_problem(parent)
+    if problem:
+        parser.error(f"argument {opt}: {path!r}: {problem}")
 
 
 def _check_distinct_outputs(parser, outputs):

@@ -946,26 +946,6 @@ def add_subparser(subparsers):
     return p
 
 
-def _unwritable(directory):
-    """Why results cannot be written into ``directory`` ("" if they can), without
-    creating anything: the directory, or the nearest existing folder above it, must
-    take a new file (tried for real, then removed)."""
-    import tempfile
-
-    base = os.path.abspath(directory)
-    while not os.path.exists(base):
-        base = os.path.dirname(base)
-    if not os.path.isdir(base):
-        return f"{base!r} is not a directory"
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=base)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        return f"cannot write into {base!r} ({exc.strerror or exc})"
-    return ""
-
-
 def _cmd_sweep(args, parser):
     try:
         sweep = load_spec(args.spec)
@@ -978,9 +958,11 @@ def _cmd_sweep(args, parser):
                      "workers run the points)")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"argument --out: {args.out!r} exists and is not a directory")
-    problem = _unwritable(args.out)
+    from ._files import write_problem
+
+    problem = write_problem(args.out)
     if problem:
-        parser.error(f"argument --out: {problem}")
+        parser.error(f"argument --out: {args.out!r}: {problem}")
     import signal
 
     def _terminate(signum, frame):   # a job manager's kill: stop as on Ctrl-C
