@@ -488,7 +488,8 @@ class Progress:
 
     On a terminal the bar is redrawn in place (at most every ``interval`` s);
     otherwise one line is printed at each 10 % of the steps or every
-    ``line_every`` s, whichever comes first. ``enabled=False`` prints nothing.
+    ``line_every`` s, whichever comes first, and one at each 10 % of the first
+    step while it is cut into sub-steps (the cold start can take long). ``enabled=False`` prints nothing.
 
     Parameters
     ----------
@@ -511,6 +512,7 @@ class Progress:
         self.k = 0
         self.window = 50
         self._marks = [(0, self.start)]
+        self._first_tenth = 0
         self._last_draw = -math.inf
         self._last_decile = 0
         self._drawn = False
@@ -534,11 +536,12 @@ class Progress:
     def line(self, k, sim_time, stage=""):
         now = time.perf_counter()
         elapsed = now - self.start
-        eta = self._eta(k, now) if k > 0 else math.inf
+        # inside the first step (a cut cold start) its pace says nothing of the rest
+        eta = self._eta(k, now) if k >= 1 else math.inf
         frac = min(k / self.total, 1.0)
         n = 24
         bar = "#" * int(round(frac * n))
-        return (f"[{bar:<{n}}] {100 * frac:3.0f}% step {k}/{self.total}"
+        return (f"[{bar:<{n}}] {100 * frac:3.0f}% step {int(k)}/{self.total}"
                 f"{'  ' + stage if stage else ''}  t = {sim_time:.4e} s  "
                 f"elapsed {_hms(elapsed)}  ETA {_hms(eta)}")
 
@@ -560,6 +563,14 @@ class Progress:
                 self._last_draw, self._drawn = now, True
             return
         decile = int(10 * k / self.total)
+        first_tenth = int(10 * k) if k < 1 else 10     # inside the first step
+        if first_tenth > self._first_tenth:
+            self._first_tenth = first_tenth
+            if k < 1:
+                self.stream.write(self.line(k, sim_time, stage) + "\n")
+                self.stream.flush()
+                self._last_draw = now
+                return
         if decile > self._last_decile or now - self._last_draw >= self.line_every:
             self._last_decile = max(decile, self._last_decile)
             self.stream.write(self.line(k, sim_time, stage) + "\n")
@@ -665,6 +676,10 @@ def _cmd_simulate(args, parser):
     def on_step(s):
         rec(s)
         progress.update(rec.steps, s.time, stage[0])
+
+    def on_substep(s, fraction):   # inside a cut step (a cold start): keep the bar moving
+        progress.update(rec.steps + fraction, s.time, stage[0] + f" (sub-steps of step "
+                                                              f"{rec.steps + 1})")
     error, status, crash = None, 0, None
     progress.log(f"simulate: {p.design}, Fn = {p.fluid_number:.4g}, Mn = "
                  f"{p.magnetic_number:.4g}, mesh {p.nx} x {p.ny}, {total} steps")
@@ -675,12 +690,14 @@ def _cmd_simulate(args, parser):
             if twist > 0:
                 progress.log(f"twisting: {_plural(twist, 'period')} of static field at phi0 = "
                              f"{p.phi0:.4g} rad ({twist_steps} steps)")
-                sim.advance(twist * period, direction=0, callback=on_step)
+                sim.advance(twist * period, direction=0, callback=on_step,
+                            substep=on_substep)
             stage[0] = "rotate"
             rec.mark_rotation()
             progress.log(f"rotating: {_plural(args.cycles, 'period')}, direction "
                          f"{args.direction:+d} ({args.cycles * spp} steps)")
-            sim.run(args.cycles, direction=args.direction, callback=on_step)
+            sim.run(args.cycles, direction=args.direction, callback=on_step,
+                    substep=on_substep)
         except solver.SwimmerConvergenceError as exc:
             error, status = exc, 1
         except KeyboardInterrupt:

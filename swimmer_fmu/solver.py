@@ -931,7 +931,7 @@ class Swimmer:
                                    (c_new - c0) / dt, st.steps + 1)
         return True
 
-    def _step(self, dt):
+    def _step(self, dt, on_substep=None):
         """Advance exactly ``dt``: a failed sub-step is halved, and after a success
         the next sub-step doubles again (up to what is left), so a fast transient
         costs a few short steps rather than the whole interval at that size.
@@ -941,10 +941,10 @@ class Swimmer:
         slow a small LU down many times over."""
         if self.blas_threads is not None and _threadpool_limits is not None:
             with _threadpool_limits(limits=self.blas_threads, user_api="blas"):
-                return self._substeps(dt)
-        return self._substeps(dt)
+                return self._substeps(dt, on_substep)
+        return self._substeps(dt, on_substep)
 
-    def _substeps(self, dt):
+    def _substeps(self, dt, on_substep=None):
         h_min = dt / 2.0**self.params.max_step_cuts
         remaining, h = dt, dt
         failures = 0
@@ -962,6 +962,8 @@ class Swimmer:
                 self._extend_track()
                 remaining -= h
                 h *= 2.0
+                if on_substep is not None and remaining > 0:
+                    on_substep(self, 1.0 - remaining / dt)
             elif h <= h_min * (1 + 1e-9):
                 raise SwimmerConvergenceError(
                     f"Newton did not converge at t = {self.time:.6g} s even with dt = {h:.3g} s "
@@ -972,7 +974,7 @@ class Swimmer:
                 failures += 1
                 h /= 2.0
 
-    def advance(self, duration, field=None, direction=None, callback=None):
+    def advance(self, duration, field=None, direction=None, callback=None, substep=None):
         """Advance the film by ``duration`` seconds.
 
         Parameters
@@ -986,7 +988,11 @@ class Swimmer:
             Rotation direction; kept for later calls. Default: unchanged
             (0 initially: the field holds still at phi0).
         callback : callable, optional
-            Called as ``callback(swimmer)`` after each sub-step (progress, logging).
+            Called as ``callback(swimmer)`` after each step (progress, logging).
+        substep : callable, optional
+            Called as ``substep(swimmer, fraction)`` after each converged sub-step
+            that leaves part of a step to go (``fraction`` of that step done, in
+            (0, 1)): progress inside a step that had to be cut, e.g. a cold start.
 
         Raises
         ------
@@ -1007,13 +1013,13 @@ class Swimmer:
         dt = duration / n
         t_end = self._state.time + duration
         for k in range(n):
-            self._step(dt)
+            self._step(dt, substep)
             if callback is not None:
                 callback(self)
         self._state.time = t_end  # no round-off drift: land exactly
         self._state.track[-1, 0] = t_end
 
-    def run(self, cycles=8, field=None, direction=None, callback=None):
+    def run(self, cycles=8, field=None, direction=None, callback=None, substep=None):
         """Run ``cycles`` field periods and record every step.
 
         Parameters
@@ -1024,6 +1030,8 @@ class Swimmer:
         field, direction : see :meth:`advance`. ``direction`` defaults to +1
             if it is still 0 and the frequency is positive.
         callback : callable(swimmer), optional
+        substep : callable(swimmer, fraction), optional
+            See :meth:`advance`.
 
         Returns
         -------
@@ -1043,6 +1051,6 @@ class Swimmer:
         rec = Recorder(self)
         rec.mark_rotation()
         for _ in range(int(cycles) * self.params.steps_per_period):
-            self.advance(self._dt_nominal, callback=callback)
+            self.advance(self._dt_nominal, callback=callback, substep=substep)
             rec.sample()
         return rec.result()

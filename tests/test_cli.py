@@ -109,7 +109,7 @@ class FakeSwimmer:
     def phase_lag(self):
         return 0.1
 
-    def advance(self, duration, field=None, direction=None, callback=None):
+    def advance(self, duration, field=None, direction=None, callback=None, substep=None):
         if direction is not None:
             self._direction = int(direction)
         n = max(1, int(math.ceil(duration / self.dt * (1 - 1e-12))))
@@ -129,7 +129,7 @@ class FakeSwimmer:
             if callback is not None:
                 callback(self)
 
-    def run(self, cycles=8, field=None, direction=None, callback=None):
+    def run(self, cycles=8, field=None, direction=None, callback=None, substep=None):
         if direction is None and self._direction == 0:
             direction = 1
         self._direction = direction
@@ -488,12 +488,12 @@ def test_simulate_real_solver_failure_keeps_partial_csv(tmp_path, capsys, monkey
     real_advance = solver.Swimmer.advance
     calls = {"n": 0}
 
-    def advance(self, duration, field=None, direction=None, callback=None):
+    def advance(self, duration, field=None, direction=None, callback=None, substep=None):
         calls["n"] += 1
         if calls["n"] > 3:
             raise solver.SwimmerConvergenceError("forced failure (test)", self.time, self.dt)
         return real_advance(self, duration, field=field, direction=direction,
-                            callback=callback)
+                            callback=callback, substep=substep)
 
     monkeypatch.setattr(solver.Swimmer, "advance", advance)
     out = tmp_path / "fail.csv"

@@ -203,11 +203,12 @@ def test_undefined_speed_is_reported_as_not_available(tmp_path, capsys, monkeypa
     real = solver.Swimmer.advance
     calls = {"n": 0}
 
-    def advance(self, duration, field=None, direction=None, callback=None):
+    def advance(self, duration, field=None, direction=None, callback=None, substep=None):
         calls["n"] += 1
         if calls["n"] > 2:
             raise solver.SwimmerConvergenceError("forced failure (test)", self.time, self.dt)
-        return real(self, duration, field=field, direction=direction, callback=callback)
+        return real(self, duration, field=field, direction=direction, callback=callback,
+                    substep=substep)
 
     monkeypatch.setattr(solver.Swimmer, "advance", advance)
     code = main(["simulate", "--design", "unidirectional", "--magnetic-fraction", "0.2",
@@ -305,3 +306,27 @@ def _resistance(mu):
 
     m = film_mesh(1e-4, 2e-5, 4, 1)
     return resistance_matrix(m.nodes, m.triangles, mu)
+
+
+def test_a_cut_first_step_reports_its_progress():
+    """The cold start of the bidirectional default is one nominal step cut into many
+    sub-steps: the sub-step hook reports the fraction of that step done as it goes."""
+    p = SwimmerParameters(nx=6, ny=1, steps_per_period=8)
+    sim = Swimmer(p)
+    seen, steps = [], []
+    sim.advance(sim.dt, direction=0, callback=lambda s: steps.append(s.time),
+                substep=lambda s, f: seen.append((s.time, f)))
+    assert len(steps) == 1
+    assert len(seen) >= 2                                    # the step was cut
+    fractions = [f for _, f in seen]
+    assert all(0 < f < 1 for f in fractions) and fractions == sorted(fractions)
+    for t, f in seen:                                        # fraction = time done / step
+        assert f == pytest.approx(t / sim.dt, rel=1e-9)
+
+
+def test_cli_progress_moves_during_a_cut_first_step(tmp_path, capsys):
+    code = main(["simulate", "--nx", "6", "--ny", "1", "--steps-per-period", "8",
+                 "--cycles", "1", "--twist-periods", "1", "--out", str(tmp_path / "x.csv")])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "(sub-steps of step 1)" in err
