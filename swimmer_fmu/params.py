@@ -3,7 +3,7 @@ r"""Physical and numerical parameters of one swimmer simulation, in SI units.
 :class:`SwimmerParameters` is a frozen, validated dataclass; every field is a
 keyword with a default, so ``SwimmerParameters()`` is the paper's film in water
 driven as in the paper's bidirectional studies. The dimensionless groups of
-DESIGN section 1 are properties:
+README (the table of groups) are properties:
 
     Fn = 12 mu omega W L^2 / (G h^3)      fluid number
     Mn = 12 M B W L0 / (G h^2)            magnetic number (L0 = one magnetic part)
@@ -266,7 +266,7 @@ class SwimmerParameters:
     Parameters
     ----------
     design : {'bidirectional', 'unidirectional'}
-        Magnetic layout (DESIGN section 1): one magnetic end magnetized +y, or two
+        Magnetic layout (README): one magnetic end magnetized +y, or two
         ends magnetized +y (x in [0, L0]) and -y (x in [L - L0, L]).
     length, width, thickness : float
         Film length L (along x), width W (along y), thickness h (along z), m (> 0).
@@ -490,7 +490,7 @@ class SwimmerParameters:
         return self.length / self.width
 
     def dimensionless_groups(self):
-        """The groups that fix U* and the twist profile (DESIGN section 1).
+        """The groups that fix U* and the twist profile (see the README).
 
         Returns
         -------

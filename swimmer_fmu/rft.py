@@ -77,7 +77,7 @@ helicoid, like a right-handed screw thread). For ``kappa > 1`` a right-handed
 ribbon turning right-handedly about +x swims toward +x; U is odd in
 ``theta_max`` and in ``omega`` and changes sign with ``kappa - 1``.
 Relation to the solver's twist measure ``theta_s(x) = psi(x) - psi(L)``
-(DESIGN section 1): ``theta_max`` here equals ``psi(L) - psi(0) = -theta_s(0)``.
+(README, twist profile): ``theta_max`` here equals ``psi(L) - psi(0) = -theta_s(0)``.
 
 All inputs broadcast against each other (NumPy rules); scalars give floats.
 """

@@ -1,6 +1,6 @@
 """The coupled swimmer: shell film + Stokes fluid + magnetic couples, implicit in time.
 
-Each time step ``t -> t + dt`` (DESIGN.md section 2, "Coupling"):
+Each time step ``t -> t + dt`` (README, "Physics and numerical method"):
 
 1. the single-layer matrix ``Gf`` is formed on the configuration at the start of
    the step and factorized once; the drag matrix ``D = Mt Gf^-1`` (3N, 3N)
