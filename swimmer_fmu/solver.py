@@ -928,7 +928,8 @@ class Swimmer:
         self.equilibrium_residual = np.array([np.linalg.norm(net_f) * p.length / S,
                                               np.linalg.norm(net_t) / S])
         self._state = SwimmerState(st.time + dt, phase, st.field, st.direction, X, Q,
-                                   (c_new - c0) / dt, st.steps + 1)
+                                   (c_new - c0) / dt, st.steps + 1, track=st.track)
+        self._extend_track()
         return True
 
     def _step(self, dt, on_substep=None):
@@ -955,11 +956,8 @@ class Swimmer:
             # after four failures in a row, the fifth try (at dt / 16) also
             # globalizes Newton (pseudo-transient continuation), once per step
             failures_before = failures
-            track = self._state.track
             if self._try_step(h, globalize=failures == _GLOBALIZE_AFTER):
                 failures = 0 if failures_before < _GLOBALIZE_AFTER else _GLOBALIZE_AFTER + 1
-                self._state.track = track
-                self._extend_track()
                 remaining -= h
                 h *= 2.0
                 if on_substep is not None and remaining > 0:
