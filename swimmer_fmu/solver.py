@@ -114,6 +114,10 @@ class SwimmerState:
         Centroid velocity over the last step, m/s.
     steps : int
         Number of converged time steps so far.
+    angular_velocity : (3,) float
+        Rigid angular velocity of the last step on top of the field's turn
+        (least-squares fit about the centroid), rad/s; it and ``velocity`` make
+        the predictor of the next step.
     track : (k, 4) float
         ``[t, cx, cy, cz]`` of the centroid after each converged sub-step over
         (at least) the last field period, for :meth:`Swimmer.mean_velocity`.
@@ -132,6 +136,7 @@ class SwimmerState:
     steps: int = 0
     track: np.ndarray = dc_field(default_factory=lambda: np.zeros((0, 4)))
     fingerprint: str = ""
+    angular_velocity: np.ndarray = dc_field(default_factory=lambda: np.zeros(3))
 
     def copy(self):
         """A deep copy (arrays copied, scalars as plain Python numbers)."""
@@ -414,7 +419,8 @@ def _check_state_values(state, n):
     if isinstance(state.steps, bool) or not isinstance(state.steps, (int, np.integer)) \
             or state.steps < 0:
         raise ValueError(f"state.steps must be an integer >= 0, got {state.steps!r}")
-    for name, shape in (("positions", (n, 3)), ("rotations", (n, 3, 3)), ("velocity", (3,))):
+    for name, shape in (("positions", (n, 3)), ("rotations", (n, 3, 3)), ("velocity", (3,)),
+                        ("angular_velocity", (3,))):
         a = np.asarray(getattr(state, name))
         if a.shape != shape or not np.issubdtype(a.dtype, np.floating) or \
                 not np.all(np.isfinite(a)):
@@ -754,9 +760,41 @@ class Swimmer:
             self.timings["newton_solve"] += _time.perf_counter() - t2
             if not np.all(np.isfinite(delta)):
                 return None
-            u += delta[tdof].reshape(n, 3)
+            u = self._translate(X0, u, delta[tdof].reshape(n, 3))
             Q = rotation_update(Q, delta[rdof].reshape(n, 3))
         return None
+
+    def _rigid_rotation(self, r, d):
+        """Least-squares small rotation ``w`` of the displacements ``d`` of points
+        ``r`` (relative to their weighted centroid): ``d ~ t + w x r``."""
+        wts = self._weights[:, None]
+        J = np.sum(wts * np.sum(r * r, axis=1, keepdims=True)) * np.eye(3) - (r * wts).T @ r
+        return np.linalg.solve(J, np.sum(wts * np.cross(r, d), axis=0))
+
+    def _translate(self, X0, u, d):
+        """Displacement after the Newton increment ``d`` of the translations.
+
+        The increment's rigid rotation (least-squares fit ``w`` about the
+        centroid ``c``) is applied exactly, ``x -> c + exp(w)(x - c)``, and
+        only the rest additively. Applied additively, ``x + w x (x - c)``
+        stretches the film by O(|w|^2), and a membrane-stiff, pre-twisted film
+        answers that spurious stretch with forces that cost a Newton iteration
+        when the step tilts the film even slightly. The difference is of second
+        order in ``d``, so Newton still converges quadratically to the same
+        solution; only its path changes. Increments that turn the film by more
+        than 0.01 rad (a snap, a cold start) are applied additively.
+        """
+        X = X0 + u
+        r = X - self._weights @ X
+        w = self._rigid_rotation(r, d)
+        angle = math.sqrt(float(w @ w))
+        if not np.isfinite(angle) or angle < 1e-12 or angle > 1e-2:
+            # large increments are far from the solution (a snap, a cold start):
+            # there the fit is no rigid turn and the plain update is as good
+            return u + d
+        R = rotation_update(np.eye(3)[None], w[None])[0]
+        # exact rotation of the rigid part, minus its linearization already in d
+        return u + d + r @ (R - np.eye(3)).T - np.cross(w, r)
 
     def _residual(self, dt, B_vec, X0, u, Q, D, w0, spin):
         """Residual of the step equation at ``(X0 + u, Q)``: ``(r, |r|, drag, f_mag)``,
@@ -815,7 +853,7 @@ class Swimmer:
             delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
             if not np.all(np.isfinite(delta)):
                 return None
-            u1 = u + delta[tdof].reshape(n, 3)
+            u1 = self._translate(X0, u, delta[tdof].reshape(n, 3))
             Q1 = rotation_update(Q, delta[rdof].reshape(n, 3))
             r1, rn1, _, _ = self._residual(dt, B_vec, X0, u1, Q1, D, w0, spin)
             if r1 is None or rn1 > rn:
@@ -907,10 +945,16 @@ class Swimmer:
             spin = np.array([dphi / dt, 0.0, 0.0])
             frame = (np.cross(spin, X0) + (X0 - X0 @ Rx.T) / dt, spin)
         c0 = self._weights @ X0
-        # predictor: the film turned rigidly with the field about its axis and
-        # moving on at its last velocity (exact for a periodic rigid rotation)
-        u0 = (X0 - c0) @ Rx.T + c0 + st.velocity * dt - X0
-        Qs = Rx[None] @ st.rotations
+        # predictor: the film turned rigidly with the field about its centroid,
+        # plus the rigid turn and the centroid velocity of the last step, both
+        # turned with the field (exact for a film at rest in the turning frame)
+        # (the tilt only: a turn about x is the film's own lag or snap, which a
+        # predictor must not extrapolate, or it picks the branch of a snap and
+        # feeds the Newton error of one step into the next)
+        w = Rx @ (st.angular_velocity * [0.0, dt, dt])
+        Rp = rotation_update(Rx[None], w[None])[0]
+        u0 = (X0 - c0) @ Rp.T + c0 + (Rx @ st.velocity) * dt - X0
+        Qs = Rp[None] @ st.rotations
         out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
@@ -927,8 +971,12 @@ class Swimmer:
         S = self._moment_scale
         self.equilibrium_residual = np.array([np.linalg.norm(net_f) * p.length / S,
                                               np.linalg.norm(net_t) / S])
+        # the step's rigid turn on top of the field's: fit about the centroid
+        r_turned = (X0 - c0) @ Rx.T
+        w = self._rigid_rotation(r_turned, X - c_new - r_turned)
         self._state = SwimmerState(st.time + dt, phase, st.field, st.direction, X, Q,
-                                   (c_new - c0) / dt, st.steps + 1, track=st.track)
+                                   (c_new - c0) / dt, st.steps + 1, track=st.track,
+                                   angular_velocity=w / dt)
         self._extend_track()
         return True
 

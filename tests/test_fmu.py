@@ -293,10 +293,14 @@ def test_two_instances_with_different_parameters_do_not_interfere(unzipped, md):
         sa, sb = Swimmer(pa), Swimmer(pb)
         sa.advance(0.015, direction=1)
         sb.advance(0.015, field=0.05, direction=1)
-        np.testing.assert_allclose(a.get()[:6], _direct_outputs(sa)[:6], rtol=1e-12,
-                                   atol=1e-20)
-        np.testing.assert_allclose(b.get()[:6], _direct_outputs(sb)[:6], rtol=1e-12,
-                                   atol=1e-20)
+        # The FMU advances by t + h - time (the host's grid), the direct run by
+        # 0.015 / 6: the step lengths can differ in their last bit, which moves
+        # the positions by ~1e-15 of the film length. Positions are compared on
+        # that scale (1e-12 L), velocities relative to themselves.
+        for host, sim, p in ((a, sa, pa), (b, sb, pb)):
+            got, want = np.asarray(host.get()[:6]), np.asarray(_direct_outputs(sim)[:6])
+            np.testing.assert_allclose(got[:3], want[:3], rtol=1e-12, atol=1e-12 * p.length)
+            np.testing.assert_allclose(got[3:], want[3:], rtol=1e-12, atol=1e-20)
     finally:
         a.close()
         b.close()

@@ -526,3 +526,45 @@ def test_mesh_convergence_unidirectional():
 def test_mesh_convergence_bidirectional():
     us, order = _mesh_study(lambda nx, ny: bi(1.0, 300.0, nx=nx, ny=ny), 2)
     assert order > 0.5, (us, order)
+
+
+# ------------------------------------------------------ Newton cost per step
+def _periodic(design, **kw):
+    if design == "bidirectional":
+        p = SwimmerParameters.from_dimensionless(1.0, 300.0, 0.05, design=design, **kw)
+    else:
+        p = SwimmerParameters.from_dimensionless(10.0, 10.0, 0.1, design=design, **kw)
+    sim = Swimmer(p)
+    if design == "bidirectional":
+        sim.advance(2 * p.period, direction=0)
+    sim.advance(2 * p.period, direction=1)
+    return p, sim
+
+
+@pytest.mark.parametrize("design", ["unidirectional", "bidirectional"])
+def test_a_periodic_step_costs_one_factorization(design):
+    """In the periodic state the predictor (the film turned with the field, plus
+    the last step's tilt and centroid velocity turned with it) is close enough,
+    and rigid turns of a Newton increment are applied exactly, so every step of
+    the default scheme factorizes the coupled tangent once. (Before: the
+    bidirectional film's slow tilt, applied additively, stretched the pre-twisted
+    film and cost a second factorization per step.)"""
+    p, sim = _periodic(design, nx=10, ny=2)
+    counts = []
+    sim.advance(p.period, callback=lambda s: counts.append(s.last_factorizations))
+    assert counts == [1] * p.steps_per_period
+
+
+def test_exact_rigid_update_changes_the_newton_path_not_the_solution(monkeypatch):
+    """The same period with the plain additive update of the translations lands
+    on the same state to within the Newton tolerance."""
+    p, sim = _periodic("bidirectional", nx=10, ny=2)
+    start = sim.get_state()
+    sim.advance(p.period)
+    a = sim.positions
+    sim.set_state(start)
+    monkeypatch.setattr(Swimmer, "_translate", lambda self, X0, u, d: u + d)
+    sim.advance(p.period)
+    assert sim.last_factorizations >= 1
+    np.testing.assert_allclose(sim.positions, a, rtol=0, atol=1e-7 * p.length)
+    assert np.max(np.abs(sim.positions - a)) > 0  # the paths did differ
