@@ -13,8 +13,8 @@ direction). :func:`load_spec` builds it from a JSON-like spec::
 extra points (``grid`` or ``points`` may be absent, not both), ``protocol`` the run
 defaults. A key is a :class:`SwimmerParameters` field, one of the dimensionless
 groups ``fluid_number`` (Fn), ``magnetic_number`` (Mn), ``responsiveness`` (M* =
-Mn / Fn), or a protocol key (``twist_periods``, ``ramp``, ``cycles``, ``direction``; in
-``protocol``, ``grid`` and ``points``). Later levels win (base < grid < point), and
+Mn / Fn), or a protocol key (``twist_periods``, ``ramp``, ``cycles``, ``direction``,
+``periodic_tol``, ``max_cycles``; in ``protocol``, ``grid`` and ``points``). Later levels win (base < grid < point), and
 a key replaces the lower levels' keys that fix the same quantity:
 ``frequency`` / ``fluid_number`` and ``magnetization`` / ``magnetic_number`` /
 ``responsiveness``. When a point gives a dimensionless group the missing one is
@@ -60,7 +60,9 @@ __all__ = ["SpecError", "SweepPoint", "Sweep", "SweepStatus", "SweepSummary",
 
 PARAMETER_KEYS = tuple(f.name for f in dataclasses.fields(SwimmerParameters))
 DIMENSIONLESS_KEYS = ("fluid_number", "magnetic_number", "responsiveness")
-PROTOCOL_KEYS = ("twist_periods", "ramp", "cycles", "direction")
+PROTOCOL_KEYS = ("twist_periods", "ramp", "cycles", "direction", "periodic_tol", "max_cycles")
+#: periods a run with ``periodic_tol`` may take at most, unless ``max_cycles`` says otherwise
+DEFAULT_MAX_CYCLES = 20
 SPEC_SECTIONS = ("base", "grid", "points", "protocol")
 RECORD_FORMAT = "chiral-swimmer sweep point 1"
 
@@ -96,7 +98,12 @@ class SweepPoint:
         ``twist_periods`` (float, field periods of static field before rotating),
         ``ramp`` (int, 0: the field is on at once; n: it is raised to B in n equal
         increments over the first static period), ``cycles`` (int, rotating
-        periods), ``direction`` (-1 or +1).
+        periods; with ``periodic_tol`` the least number), ``direction`` (-1 or +1);
+        only when set, ``periodic_tol`` (float in (0, 1): run on, one period at a
+        time, until the run is periodic to this relative tolerance, see
+        :func:`run_point`) and ``max_cycles`` (int >= cycles, the cap; default
+        ``DEFAULT_MAX_CYCLES`` = 20). A point without ``periodic_tol`` has the same
+        protocol, and key, as before the option existed.
     key : str
         16 hex digits: hash of the parameters, the protocol and the package version.
     """
@@ -186,8 +193,28 @@ def _resolve_protocol(proto, design, where):
     if ramp and twist == 0:
         raise SpecError(f"{where}.ramp = {ramp} raises the static field in steps, but "
                         "twist_periods = 0 (no static stage); give twist_periods > 0")
-    return {"twist_periods": twist, "ramp": int(ramp), "cycles": int(cycles),
-            "direction": int(direction)}
+    out = {"twist_periods": twist, "ramp": int(ramp), "cycles": int(cycles),
+           "direction": int(direction)}
+    tol = proto.get("periodic_tol")
+    most = proto.get("max_cycles")
+    if tol is None:
+        if most is not None:
+            raise SpecError(f"{where}.max_cycles = {most!r} caps the extra periods of a run "
+                            "that waits for a periodic state, but periodic_tol is not set; "
+                            "give periodic_tol (e.g. 1e-3) or drop max_cycles")
+        # no periodicity check: the protocol (and so the key) is what it always was
+        return out
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol) \
+            or not 0 < tol < 1:
+        raise SpecError(f"{where}.periodic_tol must be a number in (0, 1) (relative change "
+                        f"per period), got {tol!r}")
+    most = DEFAULT_MAX_CYCLES if most is None else most
+    if isinstance(most, bool) or not isinstance(most, int) or most < cycles:
+        raise SpecError(f"{where}.max_cycles must be an integer >= cycles = {cycles}, "
+                        f"got {most!r}")
+    out["periodic_tol"] = float(tol)
+    out["max_cycles"] = int(most)
+    return out
 
 
 def _resolve_parameters(merged, where):
@@ -318,6 +345,24 @@ def _init_pool_worker():
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is handled by the parent
 
 
+def _axis_tilt_deg(sim, ends):
+    """Angle (deg) between the x-axis and the film's chord: from the mean of its x = 0
+    edge nodes to the mean of its x = L edge nodes (0 for a film along the x-axis)."""
+    import numpy as np
+
+    X = sim.positions
+    chord = X[ends[1]].mean(axis=0) - X[ends[0]].mean(axis=0)
+    return float(np.degrees(np.arccos(np.clip(chord[0] / np.linalg.norm(chord), -1.0, 1.0))))
+
+
+def _is_periodic(speeds, changes, tol):
+    """The periodicity test of ``periodic_tol`` (see :func:`run_point`)."""
+    if len(speeds) < 2:
+        return False
+    return (abs(speeds[-1] - speeds[-2]) <= tol * abs(speeds[-1])
+            and changes[-1] <= tol)
+
+
 def run_point(payload):
     """Run one sweep point; never raises for a failed run (the error is recorded).
 
@@ -338,7 +383,29 @@ def run_point(payload):
         the last rotating period), ``normalized_speed`` (U* = U L / (omega W^2)),
         the speeds of every rotating period (m/s and normalized), ``theta_max_rad``
         at the end and ``theta_max_mean_rad`` over the last period, the final twist
-        profile (``twist_x_m``, ``twist_theta_rad``), the final phase lag (rad).
+        profile (``twist_x_m``, ``twist_theta_rad``), the final phase lag (rad);
+        per rotating period the shape change ``period_shape_changes`` (largest
+        displacement of a node relative to the centroid over the period, / L: 0 in
+        a periodic state) and the tilt of the film's axis from x
+        (``period_axis_tilt_deg``, last value also ``axis_tilt_deg``);
+        ``cycles_run``, ``last_period_change`` (|U_k - U_(k-1)| / |U_k| of the last
+        two periods, None after one) and ``periodic``: None without
+        ``periodic_tol``; with it, whether the run met the test below. With a
+        static stage: ``static_theta_max_rad``, ``static_twist_theta_rad`` (the
+        profile at its end), ``static_magnetization_angles_rad`` (angle in the
+        y-z plane of each magnetic part's net moment, as
+        ``Swimmer.magnetization_angle``) and ``static_history`` ([t / period,
+        theta_max] after each of its steps).
+
+    Notes
+    -----
+    With ``periodic_tol`` in the protocol the field rotates ``cycles`` periods, then
+    one more at a time until the last two period speeds agree,
+    ``|U_k - U_(k-1)| <= periodic_tol |U_k|``, and the last period's shape change is
+    at most ``periodic_tol`` (the film is the same, up to a translation, as one
+    period before), or until ``max_cycles`` periods have run (``periodic`` False).
+    The shape test catches a slow drift of the film's orientation that has not
+    reached the speed yet.
     """
     from threadpoolctl import threadpool_limits
 
@@ -359,19 +426,58 @@ def run_point(payload):
             sim = Swimmer(p)
             period = sim.dt * p.steps_per_period      # nominal period (also if static)
             static = proto["twist_periods"] * period
+            history = []
+
+            def static_sample(s):
+                history.append([s.time / period, s.theta_max()])
+
             if proto["ramp"]:
                 # raise the field to B in equal increments over the first period of
                 # the static stage (a field switched on at once can defeat Newton)
                 first = min(1.0, proto["twist_periods"]) * period
                 for i in range(1, proto["ramp"] + 1):
                     sim.advance(first / proto["ramp"], field=p.field * i / proto["ramp"],
-                                direction=0)
+                                direction=0, callback=static_sample)
                 static -= first
             if static > 0:
-                sim.advance(static, field=p.field, direction=0)
-            out = sim.run(cycles=proto["cycles"], direction=proto["direction"])
+                sim.advance(static, field=p.field, direction=0, callback=static_sample)
+            static_result = {}
+            if history:
+                static_result = {
+                    "static_theta_max_rad": float(sim.theta_max()),
+                    "static_twist_theta_rad": np.asarray(sim.twist_profile()[1],
+                                                         float).tolist(),
+                    "static_magnetization_angles_rad": [
+                        sim.magnetization_angle(k) for k in range(len(p.magnetic_intervals))],
+                    "static_history": history}
+            x_ref = sim.mesh.nodes[:, 0]
+            ends = (np.flatnonzero(x_ref <= 1e-12 * p.length),
+                    np.flatnonzero(x_ref >= p.length * (1 - 1e-12)))
+            marks = [sim.positions - sim.centroid]
+            changes, tilts, count = [], [], [0]
+
+            def period_end(s):             # after each rotating step: mark whole periods
+                count[0] += 1
+                if count[0] % p.steps_per_period == 0:
+                    rel = s.positions - s.centroid
+                    changes.append(float(np.max(np.linalg.norm(rel - marks[-1], axis=1))
+                                         / p.length))
+                    marks.append(rel)
+                    tilts.append(_axis_tilt_deg(s, ends))
+
+            out = sim.run(cycles=proto["cycles"], direction=proto["direction"],
+                          callback=period_end)
+            speeds = [float(v) for v in out.period_speeds]
+            tol = proto.get("periodic_tol")
+            periodic = None
+            if tol is not None:
+                periodic = _is_periodic(speeds, changes, tol)
+                while not periodic and len(speeds) < proto["max_cycles"]:
+                    out = sim.run(cycles=1, direction=proto["direction"], callback=period_end)
+                    speeds += [float(v) for v in out.period_speeds]
+                    periodic = _is_periodic(speeds, changes, tol)
             scale = p.speed_scale
-            speeds = np.asarray(out.period_speeds, float)
+            speeds = np.asarray(speeds, float)
             x, theta = sim.twist_profile()
             last = out.theta_max[-p.steps_per_period:]
             U = out.swimming_speed
@@ -386,6 +492,14 @@ def run_point(payload):
                 "twist_theta_rad": np.asarray(theta, float).tolist(),
                 "phase_lag_rad": float(out.phase_lag[-1]),
                 "simulated_time_s": float(sim.time),
+                "cycles_run": int(speeds.size),
+                "periodic": periodic,
+                "last_period_change": (float(abs(speeds[-1] - speeds[-2]) / abs(speeds[-1]))
+                                       if speeds.size > 1 and speeds[-1] != 0 else None),
+                "period_shape_changes": changes,
+                "period_axis_tilt_deg": tilts,
+                "axis_tilt_deg": tilts[-1] if tilts else _axis_tilt_deg(sim, ends),
+                **static_result,
             }
             record["status"] = "ok"
         except Exception as exc:   # recorded, the sweep goes on
@@ -777,9 +891,10 @@ def _infrastructure_failure(pt, kind, message):
 
 _FIXED_COLUMNS = ["design", "fluid_number", "magnetic_number", "responsiveness",
                   "magnetic_fraction", "nx", "ny", "mesh_grading", "steps_per_period",
-                  "twist_periods", "cycles", "direction"]
+                  "twist_periods", "cycles", "direction", "periodic_tol", "max_cycles"]
 _RESULT_COLUMNS = ["swimming_speed_m_s", "normalized_speed", "theta_max_deg",
-                   "theta_max_mean_deg", "wall_time_s", "error"]
+                   "theta_max_mean_deg", "cycles_run", "periodic", "last_period_change",
+                   "axis_tilt_deg", "wall_time_s", "error"]
 
 
 def _fmt(v):
@@ -803,12 +918,15 @@ def results_table(summary):
         row += [pt.definition.get(k, getattr(p, k, "")) for k in swept]
         row += [p.design, g["fluid_number"], g["magnetic_number"], g["responsiveness"],
                 p.magnetic_fraction, p.nx, p.ny, p.mesh_grading, p.steps_per_period,
-                pt.protocol["twist_periods"], pt.protocol["cycles"], pt.protocol["direction"]]
+                pt.protocol["twist_periods"], pt.protocol["cycles"], pt.protocol["direction"],
+                pt.protocol.get("periodic_tol"), pt.protocol.get("max_cycles")]
         res = (rec or {}).get("result") or {}
         err = (rec or {}).get("error")
         row += [res.get("swimming_speed_m_s"), res.get("normalized_speed"),
                 math.degrees(res["theta_max_rad"]) if "theta_max_rad" in res else None,
                 math.degrees(res["theta_max_mean_rad"]) if "theta_max_mean_rad" in res else None,
+                res.get("cycles_run"), res.get("periodic"), res.get("last_period_change"),
+                res.get("axis_tilt_deg"),
                 None if rec is None else rec.get("wall_time_s"),
                 f"{err['type']}: {err['message']}" if err else None]
         rows.append([_fmt(v) for v in row])
@@ -912,7 +1030,12 @@ base: parameter defaults; grid: axes whose product is swept; points: extra point
 grid / points may be absent); protocol: twist_periods, static-field periods before the
 field rotates (default 2 bidirectional, 0 unidirectional); ramp, raise the static field
 in N equal increments over its first period (default 0: on at once; use ~16 for large
-Mn); cycles, rotating periods (default 3); direction (default 1). Keys: any SwimmerParameters field (SI units, as 'python -m swimmer_fmu info'
+Mn); cycles, rotating periods (default 3); direction (default 1); periodic_tol, run
+on past cycles, one period at a time, until two successive period speeds agree to this
+relative tolerance and the film's shape changed by at most periodic_tol L over the last
+period (default: off, exactly cycles periods); max_cycles, the cap on the periods with
+periodic_tol (default 20; the point records whether it became periodic and the periods
+run). Keys: any SwimmerParameters field (SI units, as 'python -m swimmer_fmu info'
 lists them), fluid_number, magnetic_number, responsiveness (M* = Mn/Fn), and the protocol
 keys (also per grid axis or point). See docs/sweep.md."""
 

@@ -107,6 +107,17 @@ def test_bidirectional_default_protocol_twists_first():
     ({"points": [{}], "protocol": {"periods": 3}}, r"protocol: unknown key 'periods'"),
     ({"points": [{"ramp": -1}]}, r"points\[0\]\.ramp must be an integer >= 0, got -1"),
     ({"points": [{"ramp": 4}], "base": TINY}, r"points\[0\]\.ramp = 4 .* twist_periods = 0"),
+    ({"points": [{"periodic_tol": 0}]}, r"points\[0\]\.periodic_tol must be a number in "
+                                         r"\(0, 1\) .*got 0"),
+    ({"points": [{"periodic_tol": "tight"}]}, r"points\[0\]\.periodic_tol must be a number"),
+    ({"points": [{"periodic_tol": True}]}, r"points\[0\]\.periodic_tol must be a number"),
+    ({"points": [{"periodic_tol": 1.5}]}, r"points\[0\]\.periodic_tol must be a number"),
+    ({"points": [{"periodic_tol": 1e-3, "max_cycles": 1}], "protocol": {"cycles": 2}},
+     r"points\[0\]\.max_cycles must be an integer >= cycles = 2, got 1"),
+    ({"points": [{"periodic_tol": 1e-3, "max_cycles": 4.5}]},
+     r"points\[0\]\.max_cycles must be an integer"),
+    ({"points": [{"max_cycles": 5}]}, r"points\[0\]\.max_cycles = 5 .*periodic_tol is not "
+                                      "set"),
     ({"points": [{}], "extra": 1}, r"unknown spec section 'extra'"),
     ({"points": [{"nx": 20}, {}]}, r"points\[1\] has the same definition as points\[0\]"),
 ])
@@ -123,6 +134,35 @@ def test_key_changes_with_parameters_protocol_and_version():
     assert k != sw.point_key(p.replace(nx=10), proto)
     assert k != sw.point_key(p, dict(proto, cycles=3))
     assert k != sw.point_key(p, proto, version=__version__ + ".post1")
+
+
+def test_periodic_tol_is_part_of_the_protocol_and_the_key():
+    """Without periodic_tol the protocol (and so every existing key) is unchanged; with
+    it the protocol carries the tolerance and the cap (default 20), and the key differs
+    for every change of either."""
+    plain, tol, tight, capped = sw.load_spec({"base": TINY, "points": [
+        {}, {"periodic_tol": 1e-3}, {"periodic_tol": 1e-4},
+        {"periodic_tol": 1e-3, "max_cycles": 5}]}).points
+    assert set(plain.protocol) == {"twist_periods", "ramp", "cycles", "direction"}
+    assert tol.protocol == dict(plain.protocol, periodic_tol=1e-3,
+                                max_cycles=sw.DEFAULT_MAX_CYCLES)
+    assert capped.protocol["max_cycles"] == 5
+    assert len({plain.key, tol.key, tight.key, capped.key}) == 4
+    assert plain.key == sw.point_key(plain.parameters, {"twist_periods": 0.0, "ramp": 0,
+                                                        "cycles": 3, "direction": 1})
+
+
+def test_cli_bad_protocol_option_exits_2_naming_the_key(tmp_path, capsys):
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"base": TINY, "points": [{}],
+                                "protocol": {"periodic_tol": -1}}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "points[0].periodic_tol must be a number in (0, 1)" in err and "got -1" in err
+    spec.write_text(json.dumps({"base": TINY, "points": [{"max_cycles": 3}]}))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert "points[0].max_cycles = 3" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()               # nothing was run
 
 
 def test_cli_bad_spec_exits_2_naming_the_key(tmp_path, capsys):
@@ -173,6 +213,68 @@ def test_failing_point_is_recorded_and_the_others_finish(one_worker):
     assert float(rows[0]["normalized_speed"]) == recs[0]["result"]["normalized_speed"]
     # the swept keys are columns too
     assert {"max_step_cuts", "fluid_number", "responsiveness"} <= set(rows[0])
+
+
+def test_plain_points_report_no_periodicity_test(one_worker):
+    _, summary = one_worker
+    for rec in summary.records[:5]:
+        res = rec["result"]
+        assert res["periodic"] is None and res["cycles_run"] == 2
+        assert len(res["period_shape_changes"]) == len(res["period_axis_tilt_deg"]) == 2
+        assert res["last_period_change"] == pytest.approx(
+            abs(res["period_speeds_m_s"][1] - res["period_speeds_m_s"][0])
+            / abs(res["period_speeds_m_s"][1]), rel=1e-12)
+        assert "static_theta_max_rad" not in res            # no static stage
+
+
+# a small bidirectional film: static stage, then rotation; ~0.1 s per period
+BI_TINY = {"design": "bidirectional", "nx": 6, "ny": 1, "magnetic_fraction": 0.25,
+           "steps_per_period": 16, "fluid_number": 1, "magnetic_number": 10}
+
+
+@pytest.fixture(scope="module")
+def periodic_runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("periodic")
+    spec = {"base": BI_TINY, "protocol": {"twist_periods": 1, "cycles": 2},
+            "points": [{}, {"periodic_tol": 1e-3, "max_cycles": 30},
+                       {"periodic_tol": 1e-12, "max_cycles": 3}]}
+    return d, sw.run_sweep(spec, d, workers=1)
+
+
+def test_periodic_tol_runs_on_until_periodic(periodic_runs):
+    """The run goes on past ``cycles`` until two successive period speeds agree and
+    the shape repeats, within periodic_tol; its first periods are the plain run's."""
+    _, summary = periodic_runs
+    assert summary.exit_code == 0
+    plain, loose, _ = (r["result"] for r in summary.records)
+    assert loose["periodic"] is True
+    n = loose["cycles_run"]
+    assert 2 < n < 30                        # it needed extra periods, and got there
+    u = loose["period_speeds_m_s"]
+    assert len(u) == n == len(loose["period_shape_changes"])
+    assert abs(u[-1] - u[-2]) <= 1e-3 * abs(u[-1])
+    assert loose["period_shape_changes"][-1] <= 1e-3
+    # one period earlier the test failed (else it would have stopped there)
+    assert (abs(u[-2] - u[-3]) > 1e-3 * abs(u[-2])
+            or loose["period_shape_changes"][-2] > 1e-3)
+    assert u[:2] == plain["period_speeds_m_s"]          # the same trajectory
+    assert loose["swimming_speed_m_s"] == u[-1]
+    assert loose["static_theta_max_rad"] == plain["static_theta_max_rad"] > 0.3
+    assert len(loose["static_magnetization_angles_rad"]) == 2
+    assert loose["static_history"][-1][0] == pytest.approx(1.0, rel=1e-9)
+
+
+def test_periodic_tol_stops_at_the_cap_and_says_so(periodic_runs):
+    d, summary = periodic_runs
+    capped = summary.records[2]["result"]
+    assert capped["periodic"] is False and capped["cycles_run"] == 3
+    with open(d / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["periodic"] for r in rows] == ["", "True", "False"]
+    assert [r["cycles_run"] for r in rows] == ["2", str(summary.records[1]["result"]
+                                                        ["cycles_run"]), "3"]
+    assert [r["periodic_tol"] for r in rows] == ["", "0.001", "1e-12"]
+    assert [r["max_cycles"] for r in rows] == ["", "30", "3"]
 
 
 def test_records_are_atomic_json_with_definition(one_worker):
