@@ -18,15 +18,26 @@ figure    content
 7         both designs at full responsiveness: U* against Fn; U* against theta_max
 10        RFT: U(n) / U(n = 1) for the power-law twist theta_max (x/L)^n
 mesh      quick against full settings on the curves of 3b and 6a (runs both), and
-          two 40 x 8 points on the L0/L curve of 6a (about 10 min of run time each)
+          two 40 x 8 points on the L0/L curve of 6a
+onset     why fig. 6a saturates where it does: the static twist between the two
+          magnetic ends against Mn on cosine 20x4, 20x8 and 40x8 beside closed-form
+          strip torsion (linear, and with the Wagner stiffening), the stiffness the
+          meshes show, and U* against M* on the three meshes
 ========  ===============================================================
 
 ``--quick`` uses the cosine 10 x 2 mesh, 16 steps per period and fewer points
-(minutes per figure on two cores); the full version the cosine 20 x 4 mesh at 32
-steps per period (the default mesh: ``docs/paper.md`` gives its convergence). Each
+(minutes per figure on two cores); the full version uses the package defaults,
+cosine 20 x 4 at 6 steps per period with the corotating integrator (``docs/paper.md``
+gives the mesh convergence). Every run rotates the field until it is periodic (speed
+and shape to 1e-3 per period; at least 3 and at most 8 periods unidirectional,
+``UNI_RUN``, at least 2 and at most 20 bidirectional, ``BI_RUN``); points that do not
+get there (past step-out, or drifting) are drawn with a red ring and flagged in the CSV. Each
 figure writes ``OUT/fig<NAME>.png`` and ``OUT/fig<NAME>.csv`` (``..._quick`` for
 ``--quick``), the CSV in long form: one row per plotted value (panel, series,
-x, y and the run's key, which names its JSON file under ``OUT/runs``).
+x, y, the run's key, which names its JSON file under ``OUT/runs``, ``periodic``:
+True / False for runs with the periodicity test, empty otherwise, and ``reversed``:
+True when the run swims toward +x, against the default direction; speed panels plot
+magnitudes and mark those points with a cross).
 
 :func:`figure_data` returns the plotted data for tests and scripts; nothing in
 this module prints except :func:`main`.
@@ -45,15 +56,24 @@ from dataclasses import dataclass, field as dc_field
 
 from . import sweep as _sweep
 
-__all__ = ["FIGURES", "figure_data", "make_figure", "main"]
+__all__ = ["FIGURES", "figure_data", "make_figure", "main", "strip_twist", "strip_torsion_rate"]
 
 QUICK_MESH = {"nx": 10, "ny": 2, "steps_per_period": 16}
-FULL_MESH = {"nx": 20, "ny": 4, "steps_per_period": 32}
-# cycles of rotating field; the bidirectional film is twisted by a static field first
-UNI_RUN = {"cycles": 3, "twist_periods": 0}
+# the package defaults (mesh and time step; the corotating integrator is the default too)
+FULL_MESH = {"nx": 20, "ny": 4, "steps_per_period": 6}
+FINE_MESH = {"nx": 40, "ny": 8, "steps_per_period": 6}
+# cycles of rotating field; the bidirectional film is twisted by a static field first.
+# The unidirectional film starts flat and turns with the field within 3 periods; past
+# step-out it slips behind the field and never becomes periodic: it is then run to 8
+# periods and marked (the speed of its last period is only indicative)
+UNI_RUN = {"cycles": 3, "twist_periods": 0, "periodic_tol": 1e-3, "max_cycles": 8}
 # the static field is raised in 16 steps over the first period: switched on at once,
-# Mn >~ 1000 defeats Newton (SwimmerConvergenceError at the first step)
-BI_RUN = {"cycles": 2, "twist_periods": 2, "ramp": 16}
+# Mn >~ 1000 defeats Newton (SwimmerConvergenceError at the first step). The rotating
+# stage runs at least 2 periods and on until the run is periodic to 1e-3 (speed and
+# shape, see swimmer_fmu.sweep.run_point), at most 20 periods: the bidirectional film
+# has slow modes (its axis can drift away from x, see docs/paper.md, fig. 6a)
+BI_RUN = {"cycles": 2, "twist_periods": 2, "ramp": 16, "periodic_tol": 1e-3,
+          "max_cycles": 20}
 
 
 @dataclass
@@ -90,6 +110,13 @@ class FigureData:
     values: dict                        # {panel title: {label: (xs, ys, keys)}}
     failed: list                        # records of failed points
     summary: object = None
+    # {panel title: {label: [periodic flag per value]}}: True / False for runs with a
+    # periodicity test (the bidirectional ones), None for the others and analytic data
+    periodic: dict = dc_field(default_factory=dict)
+    # {panel title: {label: [reversed flag per value]}}: True when the run swims against
+    # the default direction (U times the field's rotation direction > 0: toward +x for
+    # a field turning positively), None for analytic data
+    reversed: dict = dc_field(default_factory=dict)
 
 
 # ------------------------------------------------------------------ extractors
@@ -135,15 +162,26 @@ def _mesh_text(quick):
 FIG3A_MAGNETIZATION = 3.0e5
 
 
+# Step-out lies between f_ref = 1000 Hz x B / 5 mT and 2 f_ref for every field (the
+# coarse grid's brackets); the full figure samples that octave in ~10 % steps.
+FIG3A_REFINE = (1.0, 1.1, 1.2, 1.3, 1.414, 1.55, 1.7, 1.85, 2.0)
+
+
+def _fig3a_frequencies(quick, b):
+    if quick:
+        return (250, 500, 1000, 2000, 4000)
+    base = {250, 500, 707, 1000, 1414, 2000, 4000, 8000}
+    f_ref = 1000.0 * b / 0.005
+    return tuple(sorted(base | {int(round(f_ref * k)) for k in FIG3A_REFINE}))
+
+
 def _fig3a(quick):
     mesh = _mesh(quick)
     fields = (0.005, 0.01) if quick else (0.005, 0.01, 0.02)
-    freqs = ((250, 500, 1000, 2000, 4000) if quick else
-             (250, 500, 707, 1000, 1414, 2000, 4000, 8000))
     series = [Series(f"B = {1e3 * b:g} mT",
                      [_uni(mesh, magnetization=FIG3A_MAGNETIZATION, field=b, frequency=f)
-                      for f in freqs], x=_omega, y=lambda r: abs(r["result"]
-                                                                 ["swimming_speed_m_s"]) * 1e3)
+                      for f in _fig3a_frequencies(quick, b)],
+                     x=_omega, y=lambda r: abs(r["result"]["swimming_speed_m_s"]) * 1e3)
               for b in fields]
     return ("U against the field frequency (unidirectional, L0/L = 0.1, "
             f"M = {FIG3A_MAGNETIZATION:g} A/m)",
@@ -180,7 +218,10 @@ def _fig4b(quick):
     mesh = _mesh(quick)
     fns = (1, 3, 10, 30) if quick else (1, 2, 3, 5, 10, 20, 30, 50)
     pts = [_uni(mesh, fluid_number=fn, responsiveness=1) for fn in fns]
-    fractions = (0.1, 0.25, 0.5, 0.75, 1.0) if quick else (0.05, 0.1, 0.25, 0.5, 0.75, 1.0)
+    # the cosine 20 x 4 grid places L0 = 0.01 L, 0.02 L, 0.03 L (its lines at 0.0062 L and
+    # 0.0245 L are moved there): 1, 2 and 2 cells on the magnetic part
+    fractions = ((0.1, 0.25, 0.5, 0.75, 1.0) if quick else
+                 (0.01, 0.02, 0.03, 0.05, 0.1, 0.25, 0.5, 0.75, 1.0))
     # fixed M and B: Mn grows with L0; Fn = 10, M* = 1 at L0/L = 0.1
     frac_pts = [_uni(mesh, fluid_number=10, magnetic_number=100 * f, magnetic_fraction=f)
                 for f in fractions]
@@ -300,8 +341,8 @@ def _figmesh(quick):
                          for f in fractions], x=_g("magnetic_fraction"), y=star,
                    style=style)))
     quick_s, full_s = panels
-    fine = Series("cosine 40x8, 32 steps/period",
-                  [_bi({"nx": 40, "ny": 8, "steps_per_period": 32}, fluid_number=1,
+    fine = Series(f"cosine 40x8, {FINE_MESH['steps_per_period']} steps/period",
+                  [_bi(FINE_MESH, fluid_number=1,
                        responsiveness=300, magnetic_fraction=f) for f in (0.3, 0.5)],
                   x=_g("magnetic_fraction"), y=star, style="D")
     return ("Mesh and time step: quick against full settings on figs. 3b and 6a",
@@ -313,8 +354,159 @@ def _figmesh(quick):
                    [quick_s[2], full_s[2], fine])])
 
 
+# ------------------------------------------------------------------ fig. 6a onset
+# Closed-form static twist of the bidirectional film (docs/paper.md, fig. 6a onset).
+
+def strip_torsion_rate(torque, *, width_thickness=10.0, poisson_ratio=0.3, wagner=True,
+                       saint_venant=False):
+    """Twist rate ``tau W`` of a thin strip (width W, thickness h) carrying the torque T.
+
+    ``torque`` is T / (G h^3) (array or scalar, >= 0). Saint-Venant torsion
+    ``T = G J tau`` with ``J = W h^3 / 3`` (the Kirchhoff-plate value, which the shell
+    model represents; times ``1 - 0.630 h / W``, the 3-D correction of the thick
+    edges, with ``saint_venant``), plus, with ``wagner``, the torsion-extension
+    (Wagner, trapeze) stiffening of a strip free to shorten, ``E W^5 h tau^3 / 360``.
+    With t = tau W this is ``T / (G h^3) = (c / 3) t + 2 (1 + nu) (W / h)^2 t^3 / 360``.
+    """
+    import numpy as np
+
+    T = np.asarray(torque, float)
+    if np.any(~np.isfinite(T)) or np.any(T < 0):
+        raise ValueError(f"torque must be finite and >= 0, got {torque!r}")
+    r = float(width_thickness)
+    a = (1.0 - 0.630 / r if saint_venant else 1.0) / 3.0
+    b = 2.0 * (1.0 + poisson_ratio) * r**2 / 360.0 if wagner else 0.0
+    t = T / a                               # the linear solution, an upper bound
+    if b:
+        for _ in range(100):                # Newton from above: monotone on a convex cubic
+            t = t - (a * t + b * t**3 - T) / (a + 3.0 * b * t**2)
+    return t
+
+
+def strip_twist(magnetic_number, magnetic_fraction=0.05, *, aspect=5.0, width_thickness=10.0,
+                poisson_ratio=0.3, wagner=True, saint_venant=False, n=400):
+    """Static twist of the bidirectional film in a field at right angles to both ends.
+
+    Each magnetic end (length L0, magnetized +-y, volume V = W h L0) carries the couple
+    ``T = M B V sin(angle to the field)``; in the symmetric equilibrium the ends'
+    moments stand at +-Theta / 2 from the field's normal, so ``T = M B V cos(Theta / 2)``
+    with ``M B V = Mn G h^3 / 12`` (definition of Mn). The film between the ends
+    (length L - 2 L0) carries T uniformly; inside an end the couple falls linearly to
+    zero at the free edge. The twist rate follows :func:`strip_torsion_rate`.
+
+    Returns a dict: ``theta_moments`` (rad, the twist between the ends' net moments,
+    averaged over each end: what the couples see), ``theta_ends`` (rad, between the two
+    free edges: comparable to theta_max), ``torque`` (T / (G h^3)) and ``rate``
+    (tau W between the ends).
+    """
+    import numpy as np
+
+    mn = float(magnetic_number)
+    if not (math.isfinite(mn) and mn >= 0):
+        raise ValueError(f"magnetic_number must be finite and >= 0, got {magnetic_number!r}")
+    if not 0 < magnetic_fraction < 0.5:
+        raise ValueError(f"magnetic_fraction must be in (0, 0.5), got {magnetic_fraction!r}")
+    L, L0 = float(aspect), float(aspect) * magnetic_fraction      # in units of W
+    u = (np.arange(n) + 0.5) / n
+    kw = dict(width_thickness=width_thickness, poisson_ratio=poisson_ratio, wagner=wagner,
+              saint_venant=saint_venant)
+
+    def twists(T):
+        mid = float(strip_torsion_rate(T, **kw)) * (L - 2 * L0)
+        inner = strip_torsion_rate(T * u, **kw)
+        return mid + 2 * L0 * float(np.mean(u * inner)), mid + 2 * L0 * float(np.mean(inner))
+
+    lo, hi = 0.0, math.pi
+    for _ in range(60):                     # Theta - twist(T(Theta)) rises with Theta
+        th = 0.5 * (lo + hi)
+        if twists(mn / 12.0 * math.cos(th / 2))[0] > th:
+            lo = th
+        else:
+            hi = th
+    th = 0.5 * (lo + hi)
+    T = mn / 12.0 * math.cos(th / 2)
+    return {"theta_moments": th, "theta_ends": twists(T)[1], "torque": T,
+            "rate": float(strip_torsion_rate(T, **kw))}
+
+
+def _moment_twist(r):
+    """Static twist between the ends' net moments (rad) of a bidirectional record."""
+    a0, a1 = r["result"]["static_magnetization_angles_rad"]
+    return (a0 - a1 + math.pi + math.pi) % (2 * math.pi) - math.pi
+
+
+def _static_torque(r):
+    """Couple on the first magnetic end at the end of the static stage, T / (G h^3):
+    Mn / 12 sin(phi0 - its moment's angle) (the end's own twist neglected)."""
+    a0 = r["result"]["static_magnetization_angles_rad"][0]
+    return r["groups"]["magnetic_number"] / 12.0 * math.sin(r["parameters"]["phi0"] - a0)
+
+
+def _static_rate(r):
+    """Static twist rate tau W, fitted between x = 0.3 L and 0.7 L."""
+    import numpy as np
+
+    x = np.asarray(r["result"]["twist_x_m"]) / r["parameters"]["length"]
+    th = np.asarray(r["result"]["static_twist_theta_rad"])
+    sel = (x >= 0.3 - 1e-9) & (x <= 0.7 + 1e-9)
+    slope = np.polyfit(x[sel], th[sel], 1)[0]          # per L
+    return abs(slope) * r["parameters"]["width"] / r["parameters"]["length"]
+
+
+def _stiffening(r):
+    """T / (G J tau) at the static state (Kirchhoff J = W h^3 / 3): 1 for linear torsion."""
+    return _static_torque(r) / (_static_rate(r) / 3.0)
+
+
+ONSET_MS = (1, 3, 10, 30, 100, 300, 1000)
+# the paper's film (the package defaults), for the closed forms
+FILM = {"aspect": 5.0, "width_thickness": 10.0, "poisson_ratio": 0.3}
+
+
+def _figonset(quick):
+    """Static twist against Mn on three meshes, with closed-form strip torsion."""
+    import numpy as np
+
+    meshes = ((QUICK_MESH, {**QUICK_MESH, "ny": 4}) if quick else
+              (FULL_MESH, {**FULL_MESH, "ny": 8}, FINE_MESH))
+    ms = (1, 10, 30, 100, 300, 1000) if quick else ONSET_MS   # quick: fig. 6a's points
+    styles = ("o-", "s--", "D:")
+    mns = np.logspace(0, 3, 61)
+    curves = [("linear torsion, J = W h^3 / 3", dict(wagner=False), "k:"),
+              ("linear, 3-D J (1 - 0.63 h/W)", dict(wagner=False, saint_venant=True), "c:"),
+              ("with Wagner stiffening E W^5 h tau^3 / 360", dict(wagner=True), "k-")]
+    twist_series, rate_series, speed_series = [], [], []
+    for label, kw, style in curves:
+        twist_series.append(Series(label, data=(mns.tolist(), [
+            math.degrees(strip_twist(m, **FILM, **kw)["theta_moments"]) for m in mns]),
+            style=style))
+    for mesh, style in zip(meshes, styles):
+        lab = f"cosine {mesh['nx']}x{mesh['ny']}"
+        pts = [_bi(mesh, fluid_number=1, responsiveness=m) for m in ms]
+        twist_series.append(Series(lab, pts, x=_g("magnetic_number"),
+                                   y=lambda r: math.degrees(_moment_twist(r)), style=style))
+        rate_series.append(Series(lab, pts, x=_static_rate, y=_stiffening, style=style[0]))
+        speed_series.append(Series(lab, pts, x=_g("responsiveness"),
+                                   y=lambda r: abs(r["result"]["normalized_speed"]),
+                                   style=style))
+    ts = np.linspace(0.0, 0.75, 31)
+    rate_series.append(Series("Wagner: 1 + (1 + nu)(W/h)^2 (tau W)^2 / 60", data=(
+        ts.tolist(), (1 + (1 + FILM["poisson_ratio"]) * FILM["width_thickness"]**2
+                      * ts**2 / 60).tolist()), style="k-"))
+    rate_series.append(Series("linear torsion", data=([0.0, 0.75], [1.0, 1.0]), style="k:"))
+    return ("Bidirectional onset: static twist between the magnetic ends against Mn "
+            "(Fn = 1, L0/L = 0.05), torsional stiffening, U*",
+            [Panel("static twist between the ends' moments", "Mn",
+                   "Theta (deg)", twist_series, xscale="log"),
+             Panel("torsional stiffness between the ends", "tau W (static, x = 0.3-0.7 L)",
+                   "T / (G J tau)", rate_series),
+             Panel("U* against M* (rotating field)", "M* = Mn / Fn", "|U*|", speed_series,
+                   xscale="log")])
+
+
 FIGURES = {"3a": _fig3a, "3b": _fig3b, "4a": _fig4a, "4b": _fig4b, "6a": _fig6a,
-           "6b": _fig6b, "7": _fig7, "10": _fig10, "mesh": _figmesh}
+           "6b": _fig6b, "7": _fig7, "10": _fig10, "mesh": _figmesh,
+           "onset": _figonset}
 
 
 # ------------------------------------------------------------------ running
@@ -330,7 +522,8 @@ def figure_data(name, quick=False, out="paper", *, workers=None, scheduler=None,
     Parameters
     ----------
     name : str
-        One of ``FIGURES`` ('3a', '3b', '4a', '4b', '6a', '6b', '7', '10').
+        One of ``FIGURES`` ('3a', '3b', '4a', '4b', '6a', '6b', '7', '10', 'mesh',
+        'onset').
     quick : bool
         Coarse mesh and fewer points (module docstring).
     out : str or os.PathLike
@@ -364,18 +557,24 @@ def figure_data(name, quick=False, out="paper", *, workers=None, scheduler=None,
         by_key = {pt.key: rec for pt, rec in zip(summary.sweep.points, summary.records)}
         records = {text: by_key[k] for text, k in key_of.items()}
         failed = summary.failed
-    values = {}
+    values, periodic, backward = {}, {}, {}
     for panel in panels:
         pv = values.setdefault(panel.title, {})
+        pp = periodic.setdefault(panel.title, {})
+        pb = backward.setdefault(panel.title, {})
         for s in panel.series:
             if s.data is not None:
                 pv[s.label] = (list(s.data[0]), list(s.data[1]), [""] * len(s.data[0]))
+                pp[s.label] = [None] * len(s.data[0])
+                pb[s.label] = [None] * len(s.data[0])
                 continue
-            xs, ys, keys = [], [], []
+            xs, ys, keys, flags, revs = [], [], [], [], []
             for pt in s.points:
                 rec = records[_point_text(pt)]
                 if rec is None or rec["status"] != "ok":
                     continue
+                flag = rec["result"].get("periodic")
+                rev = rec["result"]["swimming_speed_m_s"] * rec["protocol"]["direction"] > 0
                 if s.profile:
                     L = rec["parameters"]["length"]
                     px = [x / L for x in rec["result"]["twist_x_m"]]
@@ -383,12 +582,18 @@ def figure_data(name, quick=False, out="paper", *, workers=None, scheduler=None,
                     xs += px
                     ys += py
                     keys += [rec["key"]] * len(px)
+                    flags += [flag] * len(px)
+                    revs += [rev] * len(px)
                 else:
                     xs.append(s.x(rec))
                     ys.append(s.y(rec))
                     keys.append(rec["key"])
+                    flags.append(flag)
+                    revs.append(rev)
             pv[s.label] = (xs, ys, keys)
-    return FigureData(name, quick, title, panels, values, failed, summary)
+            pp[s.label] = flags
+            pb[s.label] = revs
+    return FigureData(name, quick, title, panels, values, failed, summary, periodic, backward)
 
 
 def _draw(data, path):
@@ -403,10 +608,26 @@ def _draw(data, path):
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, n, squeeze=False)[0]
     for ax, panel in zip(axes, data.panels):
+        marked, crossed = False, False
         for s in panel.series:
             xs, ys, _ = data.values[panel.title][s.label]
             if xs:
                 ax.plot(xs, ys, s.style, label=s.label, ms=4)
+            if s.profile:
+                continue
+            flags = data.periodic.get(panel.title, {}).get(s.label, [])
+            bad = [(x, y) for x, y, f in zip(xs, ys, flags) if f is False]
+            if bad:
+                ax.plot(*zip(*bad), "o", ms=10, mfc="none", mec="r",
+                        label=None if marked else "not periodic within the cap "
+                                                  "(last period's value)")
+                marked = True
+            revs = data.reversed.get(panel.title, {}).get(s.label, [])
+            back = [(x, y) for x, y, f in zip(xs, ys, revs) if f]
+            if back and panel.ylabel.startswith("|U"):      # speed panels: |U| hides it
+                ax.plot(*zip(*back), "kx", ms=9,
+                        label=None if crossed else "swims the other way (toward +x)")
+                crossed = True
         ax.set_xscale(panel.xscale)
         ax.set_yscale(panel.yscale)
         ax.set_xlabel(panel.xlabel)
@@ -415,7 +636,7 @@ def _draw(data, path):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     mode = "quick: " if data.quick else ""
-    mesh = "" if data.name in ("10", "mesh") else f" [{mode}{_mesh_text(data.quick)}]"
+    mesh = "" if data.name in ("10", "mesh", "onset") else f" [{mode}{_mesh_text(data.quick)}]"
     fig.suptitle(textwrap.fill(f"Fig. {data.name}: {data.title}{mesh}", int(12 * width)),
                  fontsize=10)
     fig.savefig(path, dpi=110)
@@ -424,12 +645,17 @@ def _draw(data, path):
 def _write_csv(data, path):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["panel", "series", "x_label", "x", "y_label", "y", "key"])
+    w.writerow(["panel", "series", "x_label", "x", "y_label", "y", "key", "periodic",
+                "reversed"])
     for panel in data.panels:
         for s in panel.series:
-            for x, y, k in zip(*data.values[panel.title][s.label]):
+            xs, ys, keys = data.values[panel.title][s.label]
+            flags = data.periodic.get(panel.title, {}).get(s.label, [None] * len(xs))
+            revs = data.reversed.get(panel.title, {}).get(s.label, [None] * len(xs))
+            for x, y, k, f, b in zip(xs, ys, keys, flags, revs):
                 w.writerow([panel.title, s.label, panel.xlabel, repr(float(x)), panel.ylabel,
-                            repr(float(y)), k])
+                            repr(float(y)), k, "" if f is None else str(f),
+                            "" if b is None else str(b)])
     with open(path, "w", newline="") as fh:
         fh.write(buf.getvalue())
 
@@ -465,13 +691,16 @@ def main(argv=None):
                "  7     both designs against Fn and against the twist\n"
                "  10    RFT U(n) / U(1) for a power-law twist\n"
                "  mesh  quick against full settings on 3b and 6a (and two 40x8 runs)\n"
+               "  onset bidirectional static twist against Mn on three meshes, with\n"
+               "        closed-form strip torsion (why 6a saturates where it does)\n"
                "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error, "
                "130 interrupted (run again to resume).")
     ap.add_argument("figure", choices=list(FIGURES) + ["all"],
                     help="figure to make, or all of them (no default)")
     ap.add_argument("--quick", action="store_true",
                     help="cosine 10x2 mesh, 16 steps per period, fewer points: minutes "
-                         "per figure (default: full, cosine 20x4, 32 steps per period)")
+                         "per figure (default: full, the package defaults: cosine 20x4, "
+                         "6 steps per period)")
     ap.add_argument("--out", default="paper", metavar="DIR",
                     help="output directory (path, default paper)")
     ap.add_argument("--workers", type=int, metavar="N",

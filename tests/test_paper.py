@@ -58,15 +58,18 @@ def test_fig3b_writes_png_and_csv_of_what_it_plots(fig3b):
 def test_fig3b_speed_rises_with_responsiveness_then_saturates(fig3b, label):
     """U* rises with M*, saturates once M* >= 0.5, then falls slightly at large M*.
 
-    Measured (quick): Fn = 3: 0.0017, 0.0137, 0.0914 at M* = 0.1, 0.25, 0.5, then
-    0.0909 ... 0.0860 up to M* = 10; Fn = 10: 0.0036, 0.0382, 0.2168, then
-    0.2147 ... 0.1964.
+    Measured (quick): Fn = 3: 0.0016, 0.0117, 0.0961 at M* = 0.1, 0.25, 0.5, then
+    0.0956 ... 0.0905 up to M* = 10; Fn = 10: 0.0031, 0.0322, 0.2268, then
+    0.2243 ... 0.2053. Below step-out (M* = 0.1, 0.25) the runs are not periodic
+    (the magnetic end slips behind the field) and stop at the cap of 8 periods.
     """
     data, _, _ = fig3b
     ms, us = series(data, "(b) normalized speed", label)
     np.testing.assert_allclose(ms, [0.1, 0.25, 0.5, 1, 2, 5, 10], rtol=1e-12)
     assert us[0] < us[1] < us[2], us                       # rises
     assert us[0] < 0.2 * us.max(), us                      # far below saturation at 0.1
+    flags = np.array(data.periodic["(b) normalized speed"][label])
+    assert flags.tolist() == (ms > 0.4).tolist(), flags    # synchronous = periodic
     sat = us[ms >= 0.5]
     assert np.ptp(sat) < 0.15 * sat.max(), us             # saturated for M* >= 0.5
     assert np.all(np.diff(sat) < 0), us                    # ... falling slightly
@@ -93,10 +96,36 @@ def test_fig6a_all_points_ran(fig6a):
         assert len(series(fig6a, M_PANEL, label)[0]) == 6
 
 
+def test_fig6a_responsiveness_points_are_periodic(fig6a):
+    """Every L0/L = 0.05 run reached a periodic state (speed and shape to 1e-3 per
+    period) before the cap of 20 periods; measured: after 3-6 periods."""
+    for label in ("Fn = 1", "Fn = 3"):
+        flags = fig6a.periodic[M_PANEL][label]
+        assert flags == [True] * 6, (label, flags)
+
+
+def test_fig6a_marks_what_the_runs_report(fig6a, out):
+    """The periodic / reversed flags of the figure (and of its CSV) are the records'."""
+    with open(out / "fig6a_quick.csv", newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["panel"] == L_PANEL]
+    summary = {pt.key: rec for pt, rec in zip(fig6a.summary.sweep.points,
+                                              fig6a.summary.records)}
+    _, _, keys = fig6a.values[L_PANEL]["Fn = 1"]
+    flags = fig6a.periodic[L_PANEL]["Fn = 1"]
+    revs = fig6a.reversed[L_PANEL]["Fn = 1"]
+    assert len(rows) == len(keys) == 6
+    for k, f, b, row in zip(keys, flags, revs, rows):
+        res = summary[k]["result"]
+        assert f is res["periodic"] and row["periodic"] == str(f)
+        assert b is (res["swimming_speed_m_s"] > 0) and row["reversed"] == str(b)
+        if f is False:                           # ran to the cap
+            assert res["cycles_run"] == paper.BI_RUN["max_cycles"]
+
+
 def test_fig6a_speed_rises_with_responsiveness_and_saturates(fig6a):
     """Bidirectional: U* rises with M* and saturates at large M*.
 
-    Measured (quick, Fn = 1): 0.109, 0.293, 0.318, 0.318, 0.306, 0.295 at
+    Measured (quick, periodic runs, Fn = 1): 0.109, 0.300, 0.326, 0.326, 0.314, 0.302 at
     M* = 1, 10, 30, 100, 300, 1000.
     """
     for label in ("Fn = 1", "Fn = 3"):
@@ -108,8 +137,10 @@ def test_fig6a_speed_rises_with_responsiveness_and_saturates(fig6a):
 
 @pytest.mark.xfail(reason="paper: the bidirectional U* saturates only at M* > 100 "
                           "(L/W = 5); we find it saturated from M* ~ 30: quick Fn = 1 gives "
-                          "U*(30) = 0.318 = 1.00 x max(U*(M* >= 100)) = 0.318 "
-                          "(docs/paper.md, fig. 6a)", strict=True)
+                          "U*(30) = 0.3258 = 1.00 x max(U*(M* >= 100)) = 0.3259. The static "
+                          "twist between the ends, set by Mn and the film's torsional "
+                          "stiffness (with its Wagner stiffening), is 164.6 deg at Mn = 30 "
+                          "(docs/paper.md, fig. 6a and fig. onset)", strict=True)
 def test_fig6a_saturation_only_above_responsiveness_100(fig6a):
     ms, us = series(fig6a, M_PANEL, "Fn = 1")
     u30 = us[np.isclose(ms, 30)][0]
@@ -119,8 +150,8 @@ def test_fig6a_saturation_only_above_responsiveness_100(fig6a):
 def test_fig6a_saturated_speed_nearly_independent_of_fluid_number(fig6a):
     """Magnetically induced chirality: at large M* U* barely depends on Fn (paper fig. 7).
 
-    Measured (quick): U*(Fn = 3) / U*(Fn = 1) - 1 = -3.9 %, -3.7 %, -1.8 % at
-    M* = 100, 300, 1000.
+    Measured (quick, periodic runs): U*(Fn = 3) / U*(Fn = 1) - 1 = -3.6 %, -3.4 %, -1.6 %
+    at M* = 100, 300, 1000.
     """
     ms, u1 = series(fig6a, M_PANEL, "Fn = 1")
     _, u3 = series(fig6a, M_PANEL, "Fn = 3")
@@ -129,26 +160,106 @@ def test_fig6a_saturated_speed_nearly_independent_of_fluid_number(fig6a):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "quick 10x2 at L0/L = 0.4 reaches no periodic state within the protocol: U* per period "
-    "drifts (-0.111 -> +0.068 over four periods with the corotating integrator, -0.114 -> "
-    "-0.059 with the laboratory-frame one), so the second-period value is a snapshot; "
-    "measured U* = 0.314, 0.285, 0.225, 0.154, 0.085, 0.108 at L0/L = 0.05 ... 0.5: "
-    "falling, r = -0.96, but the straight-line residual 0.039 exceeds 15 % of the range "
-    "(0.034); with the old integrator the snapshot happened to give 0.104 and it passed"))
+    "quick 10x2, Mn = 300 Fn, Fn = 1: no periodic state within 20 rotating periods at "
+    "L0/L = 0.2, 0.3, 0.4 (the film's axis drifts away from the rotation axis: tilt 11, 75, "
+    "88 deg after 20 periods; at 0.3 and 0.4 it has turned nearly at right angles to it and swims "
+    "toward +x). Periodic: U* = 0.314, 0.282, 0.108 at L0/L = 0.05, 0.1, 0.5; the last "
+    "periods of the others: |U*| = 0.204, 0.150, 0.152 (docs/paper.md, fig. 6a)"))
 def test_fig6a_speed_linear_in_magnetic_length_and_not_zero_at_half(fig6a):
-    """U is linear in L0/L and not zero at L0/L = 0.5 (Mn = 300 Fn).
+    """U is linear in L0/L and not zero at L0/L = 0.5 (Mn = 300 Fn), on periodic runs.
 
-    Measured (quick): U* = 0.306, 0.278, 0.220, 0.171, 0.104, 0.105 at L0/L = 0.05,
-    0.1, 0.2, 0.3, 0.4, 0.5: falling with L0/L, correlation coefficient -0.98.
+    Every point must be periodic (a non-periodic run's speed is a snapshot of a
+    drift), and the periodic speeds must fall on a straight line.
     """
     fr, us = series(fig6a, L_PANEL, "Fn = 1")
     np.testing.assert_allclose(fr, [0.05, 0.1, 0.2, 0.3, 0.4, 0.5], rtol=1e-12)
+    flags = fig6a.periodic[L_PANEL]["Fn = 1"]
+    assert all(flags), dict(zip(fr, flags))
     r = np.corrcoef(fr, us)[0, 1]
     assert abs(r) > 0.95, (r, us)
     assert us[-1] > 0.2 * us.max(), us
     # a straight-line fit leaves residuals below 15 % of the range
     fit = np.polyval(np.polyfit(fr, us, 1), fr)
     assert np.max(np.abs(fit - us)) < 0.15 * np.ptp(us), (us, fit)
+
+
+# ------------------------------------------------------------------ fig. onset
+
+def test_strip_twist_closed_form():
+    """Closed-form static twist: the linear small-Mn limit, the Wagner term only
+    stiffens, both below 180 deg; the cubic is solved."""
+    mn = 1e-3
+    lin = paper.strip_twist(mn, 0.05, wagner=False)
+    # Theta = T (L - 4 L0 / 3) / (G J), T = Mn G h^3 / 12, G J = G W h^3 / 3, L = 5 W
+    assert lin["theta_moments"] == pytest.approx(mn / 4 * (5 - 4 * 0.25 / 3), rel=1e-4)
+    assert lin["theta_ends"] == pytest.approx(mn / 4 * (5 - 0.25), rel=1e-4)
+    prev = 0.0
+    for mn in (1, 3, 10, 30, 100, 300, 1000):
+        w = paper.strip_twist(mn)
+        li = paper.strip_twist(mn, wagner=False)
+        sv = paper.strip_twist(mn, wagner=False, saint_venant=True)
+        assert prev < w["theta_moments"] < li["theta_moments"] < sv["theta_moments"] < math.pi
+        prev = w["theta_moments"]
+        t = w["rate"]
+        assert t / 3 + 2 * 1.3 * 100 * t**3 / 360 == pytest.approx(w["torque"], rel=1e-12)
+    with pytest.raises(ValueError, match="torque must be finite and >= 0"):
+        paper.strip_torsion_rate(-1.0)
+    with pytest.raises(ValueError, match=r"magnetic_fraction must be in \(0, 0.5\)"):
+        paper.strip_twist(10, 0.5)
+
+
+@pytest.fixture(scope="module")
+def onset(out):
+    data, _, _ = paper.make_figure("onset", quick=True, out=out)
+    return data
+
+
+def test_onset_static_twist_follows_the_wagner_stiffened_strip(onset):
+    """The static twist between the ends' moments on the quick meshes is nearer the
+    closed form with the Wagner stiffening than the linear one, within 3 deg.
+
+    Measured (Mn = 1, 10, 30, 100, 300, 1000): 10x2 54.4, 143.1, 164.6, 174.7, 178.1,
+    179.4; 10x4 54.1, 142.1, 164.0, 174.5, 178.0, 179.4; closed form with Wagner 54.6,
+    140.9, 163.3, 174.3, 178.0, 179.4; linear 58.4, 153.5, 170.3, 177.0, 179.0, 179.7 deg.
+    """
+    panel = "static twist between the ends' moments"
+    assert not onset.failed
+    for label in ("cosine 10x2", "cosine 10x4"):
+        mns, theta = series(onset, panel, label)
+        np.testing.assert_allclose(mns, [1, 10, 30, 100, 300, 1000], rtol=1e-9)
+        for mn, th in zip(mns, theta):
+            w = math.degrees(paper.strip_twist(mn)["theta_moments"])
+            li = math.degrees(paper.strip_twist(mn, wagner=False)["theta_moments"])
+            assert abs(th - w) < 3.0, (label, mn, th, w)
+            if 10 <= mn <= 100:
+                assert abs(th - w) < 0.5 * abs(li - w), (label, mn, th, w, li)
+
+
+def test_onset_film_stiffens_in_torsion(onset):
+    """T / (G J tau) between the ends: above 1.4 (linear torsion: 1) from Mn = 10 on,
+    not above the Wagner formula, and lower on 2 cells across the width than on 4.
+
+    Measured: 10x2 1.08, 1.49, 1.63, 1.72, 1.77, 1.81 and 10x4 1.09, 1.54, 1.71, 1.82,
+    1.89, 1.93 at tau W = 0.21 ... 0.71 (Wagner there: 1.09 ... 2.1).
+    """
+    panel = "torsional stiffness between the ends"
+    _, s2 = series(onset, panel, "cosine 10x2")
+    t4, s4 = series(onset, panel, "cosine 10x4")
+    for t, s in zip(*series(onset, panel, "cosine 10x2")):
+        assert s <= 1 + 1.3 * 100 * t**2 / 60, (t, s)
+    assert np.all(s4 <= 1 + 1.3 * 100 * t4**2 / 60), (t4, s4)
+    assert np.all(s2[1:] > 1.4) and np.all(s4[1:] > 1.4), (s2, s4)
+    assert np.all(s2 < s4), (s2, s4)
+
+
+def test_full_settings_are_the_package_defaults():
+    """The full figures run the package defaults (docs/paper.md: settings)."""
+    from swimmer_fmu.params import VARIABLE
+
+    for k, v in paper.FULL_MESH.items():
+        assert v == VARIABLE[k].default, k
+    assert VARIABLE["integrator"].default == "corotating"
+    assert VARIABLE["mesh_grading"].default == "cosine"
 
 
 def test_unknown_figure_is_named():
