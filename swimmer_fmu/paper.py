@@ -20,9 +20,9 @@ figure    content
 mesh      quick against full settings on the curves of 3b and 6a (runs both), and
           two 40 x 8 points on the L0/L curve of 6a
 onset     why fig. 6a saturates where it does: the static twist between the two
-          magnetic ends against Mn on cosine 20x4, 20x8 and 40x8 beside closed-form
-          strip torsion (linear, and with the Wagner stiffening), the stiffness the
-          meshes show, and U* against M* on the three meshes
+          magnetic ends against Mn on cosine 20x4, 20x8 and 40x8 (and a thinner
+          film, W/h = 25) beside closed-form strip torsion (linear, and with the
+          Wagner stiffening), the stiffness the runs show, and U* against M*
 ========  ===============================================================
 
 ``--quick`` uses the cosine 10 x 2 mesh, 16 steps per period and fewer points
@@ -37,7 +37,8 @@ figure writes ``OUT/fig<NAME>.png`` and ``OUT/fig<NAME>.csv`` (``..._quick`` for
 x, y, the run's key, which names its JSON file under ``OUT/runs``, ``periodic``:
 True / False for runs with the periodicity test, empty otherwise, and ``reversed``:
 True when the run swims toward +x, against the default direction; speed panels plot
-magnitudes and mark those points with a cross).
+magnitudes and mark those points with a cross; ``axis_tilt_deg``: the angle between the
+film's axis and x at the end, boxed in the figures above ``TILT_MARK`` = 3 deg).
 
 :func:`figure_data` returns the plotted data for tests and scripts; nothing in
 this module prints except :func:`main`.
@@ -67,6 +68,12 @@ FINE_MESH = {"nx": 40, "ny": 8, "steps_per_period": 6}
 # step-out it slips behind the field and never becomes periodic: it is then run to 8
 # periods and marked (the speed of its last period is only indicative)
 UNI_RUN = {"cycles": 3, "twist_periods": 0, "periodic_tol": 1e-3, "max_cycles": 8}
+# ... and its cold start (flat film, full field at right angles to the magnetization)
+# needs the step resolved: at 6 steps per period the start-up can end in another
+# periodic state (Fn = 3, M* = 5: the film's axis tilted 20 deg, U* = 0.35 instead of
+# 0.067 at 16 and 32 steps; docs/paper.md, settings). The periodic state itself does not
+# depend on the step.
+UNI_MIN_STEPS = 16
 # the static field is raised in 16 steps over the first period: switched on at once,
 # Mn >~ 1000 defeats Newton (SwimmerConvergenceError at the first step). The rotating
 # stage runs at least 2 periods and on until the run is periodic to 1e-3 (speed and
@@ -117,7 +124,12 @@ class FigureData:
     # the default direction (U times the field's rotation direction > 0: toward +x for
     # a field turning positively), None for analytic data
     reversed: dict = dc_field(default_factory=dict)
+    # {panel title: {label: [tilt of the film's axis from x at the end, deg]}}
+    tilt: dict = dc_field(default_factory=dict)
 
+
+# points whose film axis ends more than this off the x-axis (deg) are boxed in the figures
+TILT_MARK = 3.0
 
 # ------------------------------------------------------------------ extractors
 
@@ -138,7 +150,8 @@ def _omega(r):
 
 
 def _uni(mesh, **kw):
-    """A unidirectional point (L0/L = 0.1 unless given)."""
+    """A unidirectional point (L0/L = 0.1 unless given), at >= UNI_MIN_STEPS per period."""
+    mesh = {**mesh, "steps_per_period": max(mesh["steps_per_period"], UNI_MIN_STEPS)}
     return {**mesh, "design": "unidirectional", "magnetic_fraction": 0.1, **UNI_RUN, **kw}
 
 
@@ -151,9 +164,16 @@ def _mesh(quick):
     return QUICK_MESH if quick else FULL_MESH
 
 
-def _mesh_text(quick):
+def _mesh_text(quick, design=None):
+    """The settings of a figure's runs; ``design`` None: a figure with both designs."""
     m = _mesh(quick)
-    return f"cosine {m['nx']}x{m['ny']}, {m['steps_per_period']} steps/period"
+    uni = max(m["steps_per_period"], UNI_MIN_STEPS)
+    text = f"cosine {m['nx']}x{m['ny']}, "
+    if design == "unidirectional" or uni == m["steps_per_period"]:
+        return text + f"{uni} steps/period"
+    if design == "bidirectional":
+        return text + f"{m['steps_per_period']} steps/period"
+    return text + f"{uni} (unidirectional) / {m['steps_per_period']} steps/period"
 
 
 # ------------------------------------------------------------------ the figures
@@ -331,13 +351,13 @@ def _figmesh(quick):
     fractions = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
     for q, style in ((True, "o--"), (False, "s-")):
         mesh = _mesh(q)
-        lab = _mesh_text(q)
+        uni, bi = _mesh_text(q, "unidirectional"), _mesh_text(q, "bidirectional")
         panels.append((
-            Series(lab, [_uni(mesh, fluid_number=10, responsiveness=m) for m in uni_ms],
+            Series(uni, [_uni(mesh, fluid_number=10, responsiveness=m) for m in uni_ms],
                    x=_g("responsiveness"), y=star, style=style),
-            Series(lab, [_bi(mesh, fluid_number=1, responsiveness=m) for m in bi_ms],
+            Series(bi, [_bi(mesh, fluid_number=1, responsiveness=m) for m in bi_ms],
                    x=_g("responsiveness"), y=star, style=style),
-            Series(lab, [_bi(mesh, fluid_number=1, responsiveness=300, magnetic_fraction=f)
+            Series(bi, [_bi(mesh, fluid_number=1, responsiveness=300, magnetic_fraction=f)
                          for f in fractions], x=_g("magnetic_fraction"), y=star,
                    style=style)))
     quick_s, full_s = panels
@@ -458,48 +478,66 @@ def _stiffening(r):
     return _static_torque(r) / (_static_rate(r) / 3.0)
 
 
+def _wagner_stiffening(r):
+    """The Wagner formula's T / (G J tau) at the run's static twist rate and W / h."""
+    p = r["parameters"]
+    wh = p["width"] / p["thickness"]
+    return 1.0 + (1.0 + p["poisson_ratio"]) * wh**2 * _static_rate(r)**2 / 60.0
+
+
 ONSET_MS = (1, 3, 10, 30, 100, 300, 1000)
 # the paper's film (the package defaults), for the closed forms
 FILM = {"aspect": 5.0, "width_thickness": 10.0, "poisson_ratio": 0.3}
+# a thinner film, W / h = 25 (h = 0.8 um): the Wagner term grows as (W / h)^2 and the
+# closed form puts its onset near Mn = 100 (docs/paper.md, fig. onset)
+THIN_WIDTH_THICKNESS = 25.0
 
 
 def _figonset(quick):
     """Static twist against Mn on three meshes, with closed-form strip torsion."""
     import numpy as np
 
+    from .params import SwimmerParameters
+
     meshes = ((QUICK_MESH, {**QUICK_MESH, "ny": 4}) if quick else
               (FULL_MESH, {**FULL_MESH, "ny": 8}, FINE_MESH))
     ms = (1, 10, 30, 100, 300, 1000) if quick else ONSET_MS   # quick: fig. 6a's points
-    styles = ("o-", "s--", "D:")
+    thin_h = SwimmerParameters().width / THIN_WIDTH_THICKNESS
+    runs = [(f"cosine {m['nx']}x{m['ny']}", m, {}, st)
+            for m, st in zip(meshes, ("o-", "s--", "D:"))]
+    runs.append((f"cosine {meshes[0]['nx']}x{meshes[0]['ny']}, W/h = "
+                 f"{THIN_WIDTH_THICKNESS:g}", meshes[0], {"thickness": thin_h}, "v-"))
     mns = np.logspace(0, 3, 61)
-    curves = [("linear torsion, J = W h^3 / 3", dict(wagner=False), "k:"),
-              ("linear, 3-D J (1 - 0.63 h/W)", dict(wagner=False, saint_venant=True), "c:"),
-              ("with Wagner stiffening E W^5 h tau^3 / 360", dict(wagner=True), "k-")]
+    thin = dict(FILM, width_thickness=THIN_WIDTH_THICKNESS)
+    curves = [("linear torsion, J = W h^3 / 3", FILM, dict(wagner=False), "k:"),
+              ("linear, 3-D J (1 - 0.63 h/W)", FILM, dict(wagner=False, saint_venant=True),
+               "c:"),
+              ("with Wagner stiffening E W^5 h tau^3 / 360", FILM, {}, "k-"),
+              (f"with Wagner, W/h = {THIN_WIDTH_THICKNESS:g}", thin, {}, "m-")]
     twist_series, rate_series, speed_series = [], [], []
-    for label, kw, style in curves:
+    for label, film, kw, style in curves:
         twist_series.append(Series(label, data=(mns.tolist(), [
-            math.degrees(strip_twist(m, **FILM, **kw)["theta_moments"]) for m in mns]),
+            math.degrees(strip_twist(m, **film, **kw)["theta_moments"]) for m in mns]),
             style=style))
-    for mesh, style in zip(meshes, styles):
-        lab = f"cosine {mesh['nx']}x{mesh['ny']}"
-        pts = [_bi(mesh, fluid_number=1, responsiveness=m) for m in ms]
+    for lab, mesh, extra, style in runs:
+        pts = [_bi(mesh, fluid_number=1, responsiveness=m, **extra) for m in ms]
         twist_series.append(Series(lab, pts, x=_g("magnetic_number"),
                                    y=lambda r: math.degrees(_moment_twist(r)), style=style))
-        rate_series.append(Series(lab, pts, x=_static_rate, y=_stiffening, style=style[0]))
-        speed_series.append(Series(lab, pts, x=_g("responsiveness"),
-                                   y=lambda r: abs(r["result"]["normalized_speed"]),
-                                   style=style))
-    ts = np.linspace(0.0, 0.75, 31)
-    rate_series.append(Series("Wagner: 1 + (1 + nu)(W/h)^2 (tau W)^2 / 60", data=(
-        ts.tolist(), (1 + (1 + FILM["poisson_ratio"]) * FILM["width_thickness"]**2
-                      * ts**2 / 60).tolist()), style="k-"))
-    rate_series.append(Series("linear torsion", data=([0.0, 0.75], [1.0, 1.0]), style="k:"))
+        rate_series.append(Series(lab, pts, x=_wagner_stiffening, y=_stiffening,
+                                  style=style[0]))
+        if not extra:        # the thin film does not swim periodically (docs/paper.md)
+            speed_series.append(Series(lab, pts, x=_g("responsiveness"),
+                                       y=lambda r: abs(r["result"]["normalized_speed"]),
+                                       style=style))
+    rate_series.append(Series("= Wagner", data=([1.0, 7.0], [1.0, 7.0]), style="k-"))
+    rate_series.append(Series("linear torsion", data=([1.0, 7.0], [1.0, 1.0]), style="k:"))
     return ("Bidirectional onset: static twist between the magnetic ends against Mn "
             "(Fn = 1, L0/L = 0.05), torsional stiffening, U*",
             [Panel("static twist between the ends' moments", "Mn",
                    "Theta (deg)", twist_series, xscale="log"),
-             Panel("torsional stiffness between the ends", "tau W (static, x = 0.3-0.7 L)",
-                   "T / (G J tau)", rate_series),
+             Panel("torsional stiffness between the ends (static)",
+                   "Wagner: 1 + (1 + nu)(W/h)^2 (tau W)^2 / 60 at the run's tau",
+                   "T / (G J tau), the run's", rate_series),
              Panel("U* against M* (rotating field)", "M* = Mn / Fn", "|U*|", speed_series,
                    xscale="log")])
 
@@ -557,24 +595,27 @@ def figure_data(name, quick=False, out="paper", *, workers=None, scheduler=None,
         by_key = {pt.key: rec for pt, rec in zip(summary.sweep.points, summary.records)}
         records = {text: by_key[k] for text, k in key_of.items()}
         failed = summary.failed
-    values, periodic, backward = {}, {}, {}
+    values, periodic, backward, tilt = {}, {}, {}, {}
     for panel in panels:
         pv = values.setdefault(panel.title, {})
         pp = periodic.setdefault(panel.title, {})
         pb = backward.setdefault(panel.title, {})
+        pt_ = tilt.setdefault(panel.title, {})
         for s in panel.series:
             if s.data is not None:
                 pv[s.label] = (list(s.data[0]), list(s.data[1]), [""] * len(s.data[0]))
                 pp[s.label] = [None] * len(s.data[0])
                 pb[s.label] = [None] * len(s.data[0])
+                pt_[s.label] = [None] * len(s.data[0])
                 continue
-            xs, ys, keys, flags, revs = [], [], [], [], []
+            xs, ys, keys, flags, revs, tilts = [], [], [], [], [], []
             for pt in s.points:
                 rec = records[_point_text(pt)]
                 if rec is None or rec["status"] != "ok":
                     continue
                 flag = rec["result"].get("periodic")
                 rev = rec["result"]["swimming_speed_m_s"] * rec["protocol"]["direction"] > 0
+                tl = rec["result"].get("axis_tilt_deg")
                 if s.profile:
                     L = rec["parameters"]["length"]
                     px = [x / L for x in rec["result"]["twist_x_m"]]
@@ -584,16 +625,20 @@ def figure_data(name, quick=False, out="paper", *, workers=None, scheduler=None,
                     keys += [rec["key"]] * len(px)
                     flags += [flag] * len(px)
                     revs += [rev] * len(px)
+                    tilts += [tl] * len(px)
                 else:
                     xs.append(s.x(rec))
                     ys.append(s.y(rec))
                     keys.append(rec["key"])
                     flags.append(flag)
                     revs.append(rev)
+                    tilts.append(tl)
             pv[s.label] = (xs, ys, keys)
             pp[s.label] = flags
             pb[s.label] = revs
-    return FigureData(name, quick, title, panels, values, failed, summary, periodic, backward)
+            pt_[s.label] = tilts
+    return FigureData(name, quick, title, panels, values, failed, summary, periodic, backward,
+                      tilt)
 
 
 def _draw(data, path):
@@ -608,7 +653,7 @@ def _draw(data, path):
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, n, squeeze=False)[0]
     for ax, panel in zip(axes, data.panels):
-        marked, crossed = False, False
+        marked, crossed, boxed = False, False, False
         for s in panel.series:
             xs, ys, _ = data.values[panel.title][s.label]
             if xs:
@@ -628,6 +673,12 @@ def _draw(data, path):
                 ax.plot(*zip(*back), "kx", ms=9,
                         label=None if crossed else "swims the other way (toward +x)")
                 crossed = True
+            tilts = data.tilt.get(panel.title, {}).get(s.label, [])
+            off = [(x, y) for x, y, t in zip(xs, ys, tilts) if t is not None and t > TILT_MARK]
+            if off:
+                ax.plot(*zip(*off), "s", ms=11, mfc="none", mec="0.4",
+                        label=None if boxed else f"axis > {TILT_MARK:g} deg off the x-axis")
+                boxed = True
         ax.set_xscale(panel.xscale)
         ax.set_yscale(panel.yscale)
         ax.set_xlabel(panel.xlabel)
@@ -636,7 +687,10 @@ def _draw(data, path):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     mode = "quick: " if data.quick else ""
-    mesh = "" if data.name in ("10", "mesh", "onset") else f" [{mode}{_mesh_text(data.quick)}]"
+    design = {"3a": "unidirectional", "3b": "unidirectional", "4a": "unidirectional",
+              "4b": "unidirectional", "6a": "bidirectional", "6b": "bidirectional"}
+    mesh = ("" if data.name in ("10", "mesh", "onset") else
+            f" [{mode}{_mesh_text(data.quick, design.get(data.name))}]")
     fig.suptitle(textwrap.fill(f"Fig. {data.name}: {data.title}{mesh}", int(12 * width)),
                  fontsize=10)
     fig.savefig(path, dpi=110)
@@ -646,16 +700,17 @@ def _write_csv(data, path):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["panel", "series", "x_label", "x", "y_label", "y", "key", "periodic",
-                "reversed"])
+                "reversed", "axis_tilt_deg"])
     for panel in data.panels:
         for s in panel.series:
             xs, ys, keys = data.values[panel.title][s.label]
             flags = data.periodic.get(panel.title, {}).get(s.label, [None] * len(xs))
             revs = data.reversed.get(panel.title, {}).get(s.label, [None] * len(xs))
-            for x, y, k, f, b in zip(xs, ys, keys, flags, revs):
+            tilts = data.tilt.get(panel.title, {}).get(s.label, [None] * len(xs))
+            for x, y, k, f, b, t in zip(xs, ys, keys, flags, revs, tilts):
                 w.writerow([panel.title, s.label, panel.xlabel, repr(float(x)), panel.ylabel,
                             repr(float(y)), k, "" if f is None else str(f),
-                            "" if b is None else str(b)])
+                            "" if b is None else str(b), "" if t is None else repr(float(t))])
     with open(path, "w", newline="") as fh:
         fh.write(buf.getvalue())
 

@@ -237,29 +237,52 @@ def test_onset_static_twist_follows_the_wagner_stiffened_strip(onset):
 
 def test_onset_film_stiffens_in_torsion(onset):
     """T / (G J tau) between the ends: above 1.4 (linear torsion: 1) from Mn = 10 on,
-    not above the Wagner formula, and lower on 2 cells across the width than on 4.
+    not above the Wagner formula at the run's own twist rate, and lower on 2 cells
+    across the width than on 4.
 
-    Measured: 10x2 1.08, 1.49, 1.63, 1.72, 1.77, 1.81 and 10x4 1.09, 1.54, 1.71, 1.82,
-    1.89, 1.93 at tau W = 0.21 ... 0.71 (Wagner there: 1.09 ... 2.1).
+    Measured (W/h = 10): 10x2 1.08, 1.49, 1.63, 1.72, 1.77, 1.81 and 10x4 1.09, 1.54,
+    1.71, 1.82, 1.89, 1.93 at tau W = 0.21 ... 0.71 (Wagner there: 1.09 ... 2.1).
     """
-    panel = "torsional stiffness between the ends"
-    _, s2 = series(onset, panel, "cosine 10x2")
-    t4, s4 = series(onset, panel, "cosine 10x4")
-    for t, s in zip(*series(onset, panel, "cosine 10x2")):
-        assert s <= 1 + 1.3 * 100 * t**2 / 60, (t, s)
-    assert np.all(s4 <= 1 + 1.3 * 100 * t4**2 / 60), (t4, s4)
-    assert np.all(s2[1:] > 1.4) and np.all(s4[1:] > 1.4), (s2, s4)
+    panel = "torsional stiffness between the ends (static)"
+    w2, s2 = series(onset, panel, "cosine 10x2")
+    w4, s4 = series(onset, panel, "cosine 10x4")
+    for w, s in ((w2, s2), (w4, s4)):
+        assert np.all(s <= w), (w, s)
+        assert np.all(s[1:] > 1.4), s
     assert np.all(s2 < s4), (s2, s4)
 
 
+def test_onset_thinner_film_twists_later(onset):
+    """W/h = 25 instead of 10 (same Fn, Mn): the Wagner term grows as (W/h)^2, so the
+    static twist lags, and it follows its own closed form rather than the W/h = 10 one.
+
+    Measured (10x2): 45.2, 116.7, 147.0, 166.6, 174.7, 178.4 deg at Mn = 1 ... 1000;
+    closed form with Wagner at W/h = 25: 44.9, 112.2, 141.4, 163.4, 173.5, 177.9.
+    """
+    panel = "static twist between the ends' moments"
+    mns, thin = series(onset, panel, "cosine 10x2, W/h = 25")
+    _, thick = series(onset, panel, "cosine 10x2")
+    assert np.all(np.diff(thin) > 0), thin
+    assert np.all(thin[1:4] < thick[1:4] - 10), (thin, thick)        # Mn = 10, 30, 100
+    film = dict(paper.FILM, width_thickness=paper.THIN_WIDTH_THICKNESS)
+    for mn, th in zip(mns[1:4], thin[1:4]):
+        own = math.degrees(paper.strip_twist(mn, **film)["theta_moments"])
+        other = math.degrees(paper.strip_twist(mn, **paper.FILM)["theta_moments"])
+        assert abs(th - own) < 0.5 * abs(th - other), (mn, th, own, other)
+
+
 def test_full_settings_are_the_package_defaults():
-    """The full figures run the package defaults (docs/paper.md: settings)."""
+    """The full figures run the package defaults (docs/paper.md: settings), but for the
+    unidirectional time step."""
     from swimmer_fmu.params import VARIABLE
 
     for k, v in paper.FULL_MESH.items():
         assert v == VARIABLE[k].default, k
     assert VARIABLE["integrator"].default == "corotating"
     assert VARIABLE["mesh_grading"].default == "cosine"
+    # except the unidirectional cold start, which needs 16 steps per period
+    assert paper._uni(paper.FULL_MESH)["steps_per_period"] == paper.UNI_MIN_STEPS == 16
+    assert paper._bi(paper.FULL_MESH)["steps_per_period"] == 6
 
 
 def test_unknown_figure_is_named():
