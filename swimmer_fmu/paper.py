@@ -27,8 +27,9 @@ onset     why fig. 6a saturates where it does: the static twist between the two
 
 ``--quick`` uses the cosine 10 x 2 mesh, 16 steps per period and fewer points
 (minutes per figure on two cores); the full version uses the package defaults,
-cosine 20 x 4 at 6 steps per period with the corotating integrator (``docs/paper.md``
-gives the mesh convergence). Every run rotates the field until it is periodic (speed
+cosine 20 x 4 at 6 steps per period with the corotating integrator, except that the
+unidirectional runs take at least 16 steps per period (``UNI_MIN_STEPS``: their cold
+start needs it; ``docs/paper.md`` gives the evidence and the mesh convergence). Every run rotates the field until it is periodic (speed
 and shape to 1e-3 per period; at least 3 and at most 8 periods unidirectional,
 ``UNI_RUN``, at least 2 and at most 20 bidirectional, ``BI_RUN``); points that do not
 get there (past step-out, or drifting) are drawn with a red ring and flagged in the CSV. Each
@@ -754,8 +755,8 @@ def main(argv=None):
                     help="figure to make, or all of them (no default)")
     ap.add_argument("--quick", action="store_true",
                     help="cosine 10x2 mesh, 16 steps per period, fewer points: minutes "
-                         "per figure (default: full, the package defaults: cosine 20x4, "
-                         "6 steps per period)")
+                         "per figure (default: full, cosine 20x4 at 6 steps per period, the "
+                         "package defaults, unidirectional runs at 16)")
     ap.add_argument("--out", default="paper", metavar="DIR",
                     help="output directory (path, default paper)")
     ap.add_argument("--workers", type=int, metavar="N",
