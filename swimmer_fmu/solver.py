@@ -338,6 +338,15 @@ class Recorder:
 #: Failed tries within one step after which the next try is globalized.
 _GLOBALIZE_AFTER = 4
 
+#: Largest turn (rad) of a node or a mesh edge per damped-Newton iteration.
+_TURN_CAP = 0.5
+
+#: A Newton increment that turns part of the film by more than this (rad) means
+#: the start is far outside Newton's reach (linearized rotations mean nothing
+#: there): a first increment that large ends the try at once, and the same step
+#: is retried globalized instead of being halved first.
+_FAR_TURN = 5.0
+
 
 def _rotation_x(angle):
     """Rotation matrix (3, 3) by ``angle`` (rad) about +x."""
@@ -522,6 +531,8 @@ class Swimmer:
         rows = np.repeat(d3, 9, axis=1).ravel()
         cols = np.tile(d3, (1, 9)).ravel()
         self._mag_flat = rows * (3 * n) + cols  # flat indices into (3N, 3N)
+        e = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+        self._edges = np.unique(e, axis=0)  # mesh edges, for the turn of an increment
         w = np.zeros(n)
         for k in range(3):
             np.add.at(w, tri[:, k], area / 3.0)
@@ -550,6 +561,9 @@ class Swimmer:
         self._drag_cache = None
         self.last_newton_iterations = 0
         self.last_factorizations = 0
+        self.first_turn = 0.0
+        self._progress = (None, 0.0, 1.0)   # (substep hook, step fraction done, try's share)
+        self._progress_shown = 0.0
         self.last_residuals = []
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
@@ -707,7 +721,8 @@ class Swimmer:
         return float(-lag if self._state.direction < 0 else lag)
 
     # ------------------------------------------------------------ time steps
-    def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None, frame=None):
+    def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None, frame=None,
+                far_stop=True):
         """Newton iterations of one implicit step; None when they fail.
 
         The drag acts on the nodal velocity ``v = w0 + u / dt + spin x u``
@@ -727,6 +742,7 @@ class Swimmer:
         Q = Q0.copy() if Q_start is None else Q_start.copy()
         self.last_residuals = []
         self.last_factorizations = 0
+        self.first_turn = 0.0
         tdof, rdof = self._tdof, self._rdof
         if frame is None:
             w0, spin = np.zeros((n, 3)), np.zeros(3)
@@ -760,8 +776,92 @@ class Swimmer:
             self.timings["newton_solve"] += _time.perf_counter() - t2
             if not np.all(np.isfinite(delta)):
                 return None
+            if it == 0:
+                self.first_turn = self._turn(X, delta)
+                if far_stop and self.first_turn > _FAR_TURN:
+                    return None   # hopeless from here: let the caller globalize
             u = self._translate(X0, u, delta[tdof].reshape(n, 3))
             Q = rotation_update(Q, delta[rdof].reshape(n, 3))
+        return None
+
+    def _turn(self, X, delta):
+        """Largest turn (rad) that the increment ``delta`` gives a nodal triad or a
+        mesh edge of the configuration ``X`` (edge: change of the edge vector
+        over its length; rigid translations do not count)."""
+        d = delta[self._tdof].reshape(-1, 3)
+        i, j = self._edges[:, 0], self._edges[:, 1]
+        edge = np.linalg.norm(d[j] - d[i], axis=1) / np.linalg.norm(X[j] - X[i], axis=1)
+        return float(max(np.max(np.abs(delta[self._rdof])), np.max(edge)))
+
+    def _report_progress(self, r0, rn):
+        """Progress inside a globalized solve, for the ``substep`` hook of
+        :meth:`advance`: the fraction of the step done before this try plus the
+        try's share times the residual's progress on a log scale from its start
+        to the tolerance (at most 0.95 of the share, never going back)."""
+        hook, base, span = self._progress
+        if hook is None or rn <= 0 or r0 <= self.params.newton_tol:
+            return
+        est = math.log(r0 / rn) / math.log(r0 / self.params.newton_tol)
+        frac = base + span * min(max(est, 0.0), 0.95)
+        if frac > self._progress_shown and 0.0 < frac < 1.0:
+            self._progress_shown = frac
+            hook(self, frac)
+
+    def _damped_newton(self, dt, B_vec, X0, Q0, D, frame):
+        """Newton with the turn of each increment capped (globalization).
+
+        For a step that starts far from its solution: a strong field switched on
+        at a right angle to the magnetization has its couple at the maximum and
+        no restoring stiffness yet, so the first Newton increments turn the
+        magnetic ends by tens or hundreds of radians. Each increment is scaled
+        so that no nodal triad or mesh edge turns by more than ``_TURN_CAP``
+        (0.5 rad), the range in which linearized rotations mean something; the
+        residual is that of the unchanged step equation, so the answer is the
+        same implicit step. Once two increments in a row are taken whole,
+        :meth:`_newton` finishes from the iterate (quadratic convergence, chord
+        reuse). It gives up after ``6 max_newton_iterations`` iterations, or
+        when 20 iterations in a row have not halved the lowest residual so far;
+        returns what :meth:`_newton` returns, or None.
+        """
+        n = self.n_nodes
+        tol = self.params.newton_tol
+        w0, spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        u, Q = np.zeros((n, 3)), Q0.copy()
+        sc = self._dof_scale
+        tdof, rdof = self._tdof, self._rdof
+        whole = 0
+        r0 = None
+        factorizations = 0
+        history = []
+        for _ in range(6 * self.params.max_newton_iterations):
+            r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
+            if r is None:
+                return None
+            r0 = rn if r0 is None else r0
+            if rn <= tol or whole >= 2:
+                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
+                self.last_factorizations += factorizations
+                return out
+            history.append(rn)
+            if rn > 1e6 * r0:
+                return None
+            # no progress: the lowest residual of the last 20 iterations is not
+            # below half the lowest before them
+            if len(history) > 40 and min(history[-20:]) > 0.5 * min(history[:-20]):
+                return None
+            lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec)
+            if lu is None:
+                return None
+            factorizations += 1
+            delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
+            if not np.all(np.isfinite(delta)):
+                return None
+            self._report_progress(r0, rn)
+            turn = self._turn(X0 + u, delta)
+            a = 1.0 if turn <= _TURN_CAP else _TURN_CAP / turn
+            whole = whole + 1 if a == 1.0 else 0
+            u = self._translate(X0, u, a * delta[tdof].reshape(n, 3))
+            Q = rotation_update(Q, a * delta[rdof].reshape(n, 3))
         return None
 
     def _rigid_rotation(self, r, d):
@@ -841,12 +941,13 @@ class Swimmer:
         r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
         if r is None:
             return None
+        r_start = rn
         tau = tau0 = 1e-5 * dt
         sc = self._dof_scale
         tdof, rdof = self._tdof, self._rdof
         for _ in range(6 * self.params.max_newton_iterations):
             if tau > 100.0 * dt or rn <= tol:
-                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame)
+                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
             lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec, extra=1.0 / tau)
             if lu is None:
                 return None
@@ -856,6 +957,8 @@ class Swimmer:
             u1 = self._translate(X0, u, delta[tdof].reshape(n, 3))
             Q1 = rotation_update(Q, delta[rdof].reshape(n, 3))
             r1, rn1, _, _ = self._residual(dt, B_vec, X0, u1, Q1, D, w0, spin)
+            if r1 is not None:
+                self._report_progress(r_start, rn1)
             if r1 is None or rn1 > rn:
                 tau *= 0.25
                 if tau < 1e-3 * tau0:  # no descent even for tiny pseudo-steps
@@ -959,7 +1062,9 @@ class Swimmer:
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
         if out is None and globalize and st.field > 0:
-            out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
+            out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame)
+            if out is None:
+                out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
         if out is None:
             return False
         u, Q, drag, f_mag = out
@@ -994,30 +1099,54 @@ class Swimmer:
         return self._substeps(dt, on_substep)
 
     def _substeps(self, dt, on_substep=None):
+        self._progress_shown = 0.0
+        try:
+            self._substeps_loop(dt, on_substep)
+        finally:
+            self._progress = (None, 0.0, 1.0)  # hold no reference to the caller's hook
+
+    def _substeps_loop(self, dt, on_substep):
         h_min = dt / 2.0**self.params.max_step_cuts
         remaining, h = dt, dt
-        failures = 0
+        failures = 0          # failed tries in a row
+        far = "unused"        # the immediate globalized retry: unused / due / used
+        # (only for a first try that fails far out: a try that fails far out
+        # after halvings is a fast transient, which shorter steps resolve)
         while remaining > 0:
             h = min(h, remaining)
             if remaining - h <= 1e-9 * dt:
                 h = remaining  # land exactly
-            # after four failures in a row, the fifth try (at dt / 16) also
-            # globalizes Newton (pseudo-transient continuation), once per step
-            failures_before = failures
-            if self._try_step(h, globalize=failures == _GLOBALIZE_AFTER):
-                failures = 0 if failures_before < _GLOBALIZE_AFTER else _GLOBALIZE_AFTER + 1
+            # Globalized tries (damped Newton, then pseudo-transient
+            # continuation): once right after a first try that failed far
+            # outside Newton's reach, at the same length, and once per step as
+            # the fifth try in a row (at dt / 16) after four failures
+            globalize = far == "due" or failures == _GLOBALIZE_AFTER
+            if far == "due":
+                far = "used"
+            self._progress = (on_substep, 1.0 - remaining / dt, h / dt)
+            if self._try_step(h, globalize=globalize):
+                # after the fifth-try globalization, none again within this step
+                failures = 0 if failures < _GLOBALIZE_AFTER else _GLOBALIZE_AFTER + 1
                 remaining -= h
                 h *= 2.0
-                if on_substep is not None and remaining > 0:
-                    on_substep(self, 1.0 - remaining / dt)
+                if on_substep is not None and remaining > 0 and \
+                        1.0 - remaining / dt > self._progress_shown:
+                    self._progress_shown = 1.0 - remaining / dt
+                    on_substep(self, self._progress_shown)
             elif h <= h_min * (1 + 1e-9):
                 raise SwimmerConvergenceError(
                     f"Newton did not converge at t = {self.time:.6g} s even with dt = {h:.3g} s "
                     f"({self.params.max_step_cuts} halvings of {dt:.3g} s, max_step_cuts = "
                     f"{self.params.max_step_cuts}); the swimmer is left at its last "
                     "converged state", self.time, h)
+            elif far == "unused" and failures == 0 and not globalize and \
+                    self.first_turn > _FAR_TURN:
+                # far outside Newton's reach (not a step too long for the
+                # dynamics): the same step again, globalized, before any halving
+                far = "due"
             else:
-                failures += 1
+                if not (globalize and failures != _GLOBALIZE_AFTER):
+                    failures += 1      # (a failed immediate retry does not count)
                 h /= 2.0
 
     def advance(self, duration, field=None, direction=None, callback=None, substep=None):

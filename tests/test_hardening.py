@@ -308,19 +308,40 @@ def _resistance(mu):
     return resistance_matrix(m.nodes, m.triangles, mu)
 
 
-def test_a_cut_first_step_reports_its_progress():
-    """The cold start of the bidirectional default is one nominal step cut into many
-    sub-steps: the sub-step hook reports the fraction of that step done as it goes."""
+def test_a_cold_start_reports_its_progress_from_inside_the_step():
+    """The cold start of the bidirectional default is solved at full length by the
+    globalized (damped) Newton: one step, and the sub-step hook reports the
+    progress of that solve (increasing fractions in (0, 1)) while it runs."""
+    p = SwimmerParameters(nx=10, ny=2)
+    sim = Swimmer(p)
+    seen, steps = [], []
+    sim.advance(sim.dt, direction=0, callback=lambda s: steps.append(s.time),
+                substep=lambda s, f: seen.append((s.time, f)))
+    assert len(steps) == 1
+    assert len(seen) >= 2
+    fractions = [f for _, f in seen]
+    assert all(0 < f < 1 for f in fractions) and fractions == sorted(fractions)
+    assert all(t == 0.0 for t, _ in seen)          # inside the one try: no time yet
+
+
+def test_a_cut_first_step_reports_its_progress(monkeypatch):
+    """With the immediate globalization switched off the same start is cut into
+    sub-steps (halvings, then the globalized try at dt / 16): the hook reports
+    the fraction done, which after each converged sub-step is the time done over
+    the step."""
+    import swimmer_fmu.solver as solver_module
+    monkeypatch.setattr(solver_module, "_FAR_TURN", math.inf)
     p = SwimmerParameters(nx=6, ny=1, steps_per_period=8)
     sim = Swimmer(p)
     seen, steps = [], []
     sim.advance(sim.dt, direction=0, callback=lambda s: steps.append(s.time),
                 substep=lambda s, f: seen.append((s.time, f)))
     assert len(steps) == 1
-    assert len(seen) >= 2                                    # the step was cut
     fractions = [f for _, f in seen]
     assert all(0 < f < 1 for f in fractions) and fractions == sorted(fractions)
-    for t, f in seen:                                        # fraction = time done / step
+    done = [(t, f) for t, f in seen if t > 0]                 # after converged sub-steps
+    assert len(done) >= 2                                      # the step was cut
+    for t, f in done:
         assert f == pytest.approx(t / sim.dt, rel=1e-9)
 
 

@@ -469,7 +469,7 @@ def test_default_scheme_matches_the_128_step_limit(design):
 def test_cold_start_history_does_not_change_the_periodic_state():
     """The bidirectional default switches Mn = 300 on at a right angle to the
     magnetization. Two step histories of that start: (a) the default steps (the
-    first one solved by pseudo-transient continuation), (b) ten short steps of
+    first one solved at full length by the damped Newton), (b) ten short steps of
     T/1000 and then 15 steps of another length, with 32 steps per period also in
     the rotating phase. Both reach the same static twist and the same periodic
     state: equal U* and twist profiles. Measured: static twist 6e-7 rad apart,
