@@ -50,21 +50,21 @@ def child_cold(nx, ny):
     warnings.simplefilter("ignore")
     p = SwimmerParameters(nx=nx, ny=ny)
     sim = Swimmer(p)
-    counts = {"tries": 0, "factorizations": 0}
+    counts = {"tries": 0, "factorizations": 0, "substeps": 0}
     try_step = sim._try_step  # counted through the private hook: a benchmark, not an API
 
     def counted(dt, globalize=False):
         ok = try_step(dt, globalize)
         counts["tries"] += 1
+        counts["substeps"] += bool(ok)
         counts["factorizations"] += sim.last_factorizations
         return ok
 
     sim._try_step = counted
-    subs = []
     t0 = time.perf_counter()
-    sim.advance(sim.dt, direction=0, substep=lambda s, f: subs.append(f))
+    sim.advance(sim.dt, direction=0)
     wall = time.perf_counter() - t0
-    return {"wall": wall, "tries": counts["tries"], "substeps": len(subs) + 1,
+    return {"wall": wall, "tries": counts["tries"], "substeps": counts["substeps"],
             "factorizations": counts["factorizations"],
             "theta_max_deg": math.degrees(sim.theta_max())}
 

@@ -807,7 +807,7 @@ class Swimmer:
             self._progress_shown = frac
             hook(self, frac)
 
-    def _damped_newton(self, dt, B_vec, X0, Q0, D, frame):
+    def _damped_newton(self, dt, B_vec, X0, Q0, D, frame, max_iterations=None):
         """Newton with the turn of each increment capped (globalization).
 
         For a step that starts far from its solution: a strong field switched on
@@ -819,9 +819,10 @@ class Swimmer:
         residual is that of the unchanged step equation, so the answer is the
         same implicit step. Once two increments in a row are taken whole,
         :meth:`_newton` finishes from the iterate (quadratic convergence, chord
-        reuse). It gives up after ``6 max_newton_iterations`` iterations, or
-        when 20 iterations in a row have not halved the lowest residual so far;
-        returns what :meth:`_newton` returns, or None.
+        reuse). It gives up after ``max_iterations`` iterations (default
+        ``6 max_newton_iterations``), or when 20 iterations in a row have not
+        halved the lowest residual so far; returns what :meth:`_newton`
+        returns, or None.
         """
         n = self.n_nodes
         tol = self.params.newton_tol
@@ -833,7 +834,9 @@ class Swimmer:
         r0 = None
         factorizations = 0
         history = []
-        for _ in range(6 * self.params.max_newton_iterations):
+        if max_iterations is None:
+            max_iterations = 6 * self.params.max_newton_iterations
+        for _ in range(max_iterations):
             r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
             if r is None:
                 return None
@@ -943,12 +946,16 @@ class Swimmer:
             return None
         r_start = rn
         tau = tau0 = 1e-5 * dt
+        factorizations = 0
         sc = self._dof_scale
         tdof, rdof = self._tdof, self._rdof
         for _ in range(6 * self.params.max_newton_iterations):
             if tau > 100.0 * dt or rn <= tol:
-                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
+                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
+                self.last_factorizations += factorizations
+                return out
             lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec, extra=1.0 / tau)
+            factorizations += 1
             if lu is None:
                 return None
             delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
@@ -1061,10 +1068,11 @@ class Swimmer:
         out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
-        if out is None and globalize and st.field > 0:
-            out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame)
-            if out is None:
-                out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
+        if out is None and globalize == "quick" and st.field > 0:
+            out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame,
+                                      max_iterations=2 * p.max_newton_iterations)
+        elif out is None and globalize and st.field > 0:
+            out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
         if out is None:
             return False
         u, Q, drag, f_mag = out
@@ -1116,11 +1124,13 @@ class Swimmer:
             h = min(h, remaining)
             if remaining - h <= 1e-9 * dt:
                 h = remaining  # land exactly
-            # Globalized tries (damped Newton, then pseudo-transient
-            # continuation): once right after a first try that failed far
-            # outside Newton's reach, at the same length, and once per step as
-            # the fifth try in a row (at dt / 16) after four failures
-            globalize = far == "due" or failures == _GLOBALIZE_AFTER
+            # Globalized tries: once right after a first try that failed far
+            # outside Newton's reach, at the same length ("quick": a damped
+            # Newton of at most 2 max_newton_iterations), and once per step as
+            # the fifth try in a row (at dt / 16) after four failures ("full":
+            # pseudo-transient continuation). On fine cosine meshes (41x9) both
+            # fail and the halvings resolve the snap in time, as before.
+            globalize = "full" if failures == _GLOBALIZE_AFTER else far == "due" and "quick"
             if far == "due":
                 far = "used"
             self._progress = (on_substep, 1.0 - remaining / dt, h / dt)
@@ -1145,7 +1155,7 @@ class Swimmer:
                 # dynamics): the same step again, globalized, before any halving
                 far = "due"
             else:
-                if not (globalize and failures != _GLOBALIZE_AFTER):
+                if globalize != "quick":
                     failures += 1      # (a failed immediate retry does not count)
                 h /= 2.0
 
