@@ -16,6 +16,8 @@ import numpy as np
 __all__ = [
     "Mesh",
     "film_mesh",
+    "piecewise_cosine_points",
+    "GRADINGS",
     "sphere_mesh",
     "disk_mesh",
     "triangle_areas",
@@ -194,14 +196,76 @@ class Mesh:
                     dict(self.node_tags), dict(self.element_tags))
 
 
+GRADINGS = ("uniform", "cosine", "piecewise_cosine")
+
+
+def _grading_error(grading):
+    return ValueError("grading must be 'uniform', 'cosine' or 'piecewise_cosine', "
+                      f"got {grading!r}")
+
+
 def _graded(n, grading):
     """n+1 points on [0, 1]: uniform, or cosine-graded toward both ends."""
     s = np.arange(n + 1) / n
     if grading in (None, "uniform"):
         return s
-    if grading == "cosine":
+    if grading in ("cosine", "piecewise_cosine"):
         return 0.5 * (1.0 - np.cos(np.pi * s))
-    raise ValueError(f"grading must be 'uniform' or 'cosine', got {grading!r}")
+    raise _grading_error(grading)
+
+
+def piecewise_cosine_points(n, breaks):
+    """n+1 points on [0, 1], cosine-graded, with every point of ``breaks`` a grid point.
+
+    The cosine grid is ``x = (1 - cos phi) / 2`` with the angle ``phi = pi i / n``
+    uniform in the index i. Here each break ``b`` (a fraction of the length, in
+    (0, 1)) is given the grid index ``k = round(n phi_b / pi)`` of the cosine line
+    nearest to it in angle (kept within 1 .. n - 1), ``phi_b = arccos(1 - 2 b)``, and the angle is uniform in
+    i between consecutive breaks (and the ends) instead: piecewise linear in i with
+    its kinks at the breaks, so ``x`` lands on each break exactly and no single line
+    is moved. The cell counts between breaks are fixed fractions of n whenever the
+    rounding is exact, e.g. ``n = 7 m`` for breaks at 0.05 and 0.95 (m cells in each
+    end, since 7 phi_b / pi = 1.005) or ``n = 5 m`` (m < 100) for a break at 0.1;
+    such a sequence of n is one self-similar family, and doubling n splits every
+    cell of the previous level in two at its midpoint angle (exactly nested).
+
+    Parameters
+    ----------
+    n : int
+        Number of cells (>= number of breaks + 1).
+    breaks : sequence of float
+        Positions in (0, 1) that must be grid points.
+
+    Returns
+    -------
+    ndarray, shape (n + 1,)
+        Increasing, from 0 to 1, the breaks included exactly.
+
+    Raises
+    ------
+    ValueError
+        When two breaks (or a break and an end) round to the same index: too few
+        cells for the breaks.
+    """
+    n = _check_count("n", n)
+    b = np.unique(np.asarray(breaks, float))
+    if b.size and (not np.all(np.isfinite(b)) or b[0] <= 0.0 or b[-1] >= 1.0):
+        raise ValueError(f"breaks must lie in (0, 1), got {b.tolist()}")
+    phi_b = np.arccos(1.0 - 2.0 * b)
+    # round half away from the middle, so a mirror-symmetric set of breaks
+    # gives a mirror-symmetric grid
+    a = n * phi_b / np.pi
+    k = np.where(a < 0.5 * n, np.floor(a + 0.5), n - np.floor(n - a + 0.5)).astype(int)
+    k = np.clip(k, 1, n - 1)   # a break never on an end of the film
+    idx = np.concatenate([[0], k, [n]])
+    if np.any(np.diff(idx) < 1):
+        raise ValueError(f"too few cells (n = {n}) to place grid lines at {b.tolist()} "
+                         f"(indices {k.tolist()}); increase n")
+    phi = np.interp(np.arange(n + 1), idx, np.concatenate([[0.0], phi_b, [np.pi]]))
+    x = 0.5 * (1.0 - np.cos(phi))
+    x[k] = b                   # exact, not to round-off
+    x[0], x[-1] = 0.0, 1.0
+    return x
 
 
 def _snap_lines(x, lines, length):
@@ -241,11 +305,18 @@ def film_mesh(L, W, nx, ny, *, x_lines=(), grading="uniform", y_grading=None,
     x_lines : sequence of float
         x positions (m) that must be grid lines, e.g. the ends of the magnetic
         parts. The nearest grid line is moved onto each.
-    grading : {'uniform', 'cosine'}
+    grading : {'uniform', 'cosine', 'piecewise_cosine'}
         Spacing along x; 'cosine' puts ``x_i = L (1 - cos(pi i / nx)) / 2``,
-        refining toward both ends (Stokes tractions are singular at the edges).
+        refining toward both ends (Stokes tractions are singular at the edges),
+        and then moves the nearest line onto each ``x_lines`` position;
+        'piecewise_cosine' makes the ``x_lines`` positions grid lines by
+        construction instead (:func:`piecewise_cosine_points`: the cosine angle
+        uniform between them, no line moved), so that e.g. nx = 7, 14, 28, 56
+        with lines at 0.05 L and 0.95 L is an exactly nested, self-similar family.
+        Without ``x_lines`` it is the cosine grid.
     y_grading : {'uniform', 'cosine'} or None
-        Spacing across the width; None takes ``grading``.
+        Spacing across the width; None takes ``grading`` ('cosine' for
+        'piecewise_cosine').
     diagonals : {'alternate', 'right'}
         Cell diagonals alternating in a chequer pattern (mirror-symmetric mesh,
         default) or all in one direction.
@@ -262,12 +333,27 @@ def film_mesh(L, W, nx, ny, *, x_lines=(), grading="uniform", y_grading=None,
     ny = _check_count("ny", ny)
     if diagonals not in ("alternate", "right"):
         raise ValueError(f"diagonals must be 'alternate' or 'right', got {diagonals!r}")
+    if grading not in (None,) + GRADINGS:
+        raise _grading_error(grading)
+    if y_grading == "piecewise_cosine":
+        raise ValueError("y_grading must be 'uniform' or 'cosine' (no lines are placed "
+                         f"across the width), got {y_grading!r}")
+    if y_grading is None:
+        y_grading = "cosine" if grading == "piecewise_cosine" else grading
     x = L * _graded(nx, grading)
-    y = W * (_graded(ny, grading if y_grading is None else y_grading) - 0.5)
+    y = W * (_graded(ny, y_grading) - 0.5)
     lines = [float(v) for v in np.atleast_1d(np.asarray(x_lines, float))]
     if any(not np.isfinite(v) for v in lines):
         raise ValueError(f"x_lines must be finite, got {lines}")
-    if lines:
+    if lines and grading == "piecewise_cosine":
+        for xl in lines:
+            if not (-1e-12 * L <= xl <= L * (1 + 1e-12)):
+                raise ValueError(f"grid line at x = {xl!r} lies outside the film (0, {L})")
+        inner = [xl for xl in lines if 1e-12 * L < xl < L - 1e-12 * L]
+        x = L * piecewise_cosine_points(nx, [xl / L for xl in inner])
+        for xl in inner:           # exactly the given positions, not xl / L * L
+            x[int(np.argmin(np.abs(x - xl)))] = xl
+    elif lines:
         x = _snap_lines(x, lines, L)
     X, Y = np.meshgrid(x, y)  # (ny+1, nx+1)
     nodes = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])

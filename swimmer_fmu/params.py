@@ -59,7 +59,7 @@ __all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
            "MESH_GRADINGS", "INTEGRATORS"]
 
 DESIGNS = ("bidirectional", "unidirectional")
-MESH_GRADINGS = ("uniform", "cosine")
+MESH_GRADINGS = ("uniform", "cosine", "piecewise_cosine")
 INTEGRATORS = ("corotating", "backward_euler")
 
 
@@ -100,10 +100,32 @@ def _check_int(name, value, minimum):
     return int(value)
 
 
-def _smallest_cell_fraction(n, grading):
-    """Smallest cell of an n-cell grid on [0, 1] (cosine: (1 - cos(pi / n)) / 2)."""
-    if grading == "cosine":
+def _smallest_cell_fraction(n, grading, breaks=()):
+    """Smallest cell of an n-cell grid on [0, 1] (cosine: (1 - cos(pi / n)) / 2).
+
+    'piecewise_cosine' (:func:`swimmer_fmu.mesh.piecewise_cosine_points`): the cosine
+    angle uniform between the ``breaks`` (fractions in (0, 1)), each break at the index
+    of its nearest cosine line; without breaks it is the cosine grid.
+    """
+    if grading == "cosine" or (grading == "piecewise_cosine" and not breaks):
         return (1.0 - math.cos(math.pi / n)) / 2.0
+    if grading == "piecewise_cosine":
+        phis = [0.0] + [math.acos(1.0 - 2.0 * b) for b in sorted(breaks)] + [math.pi]
+        idx = [0]
+        for phi in phis[1:-1]:
+            a = n * phi / math.pi
+            k = int(math.floor(a + 0.5)) if a < 0.5 * n else n - int(math.floor(n - a + 0.5))
+            idx.append(min(max(k, 1), n - 1))
+        idx.append(n)
+        cells = []
+        for (p0, p1), (i0, i1) in zip(zip(phis, phis[1:]), zip(idx, idx[1:])):
+            if i1 <= i0:
+                return 0.0  # two breaks on one line: no mesh
+            d = (p1 - p0) / (i1 - i0)
+            # x = (1 - cos phi) / 2 and x' = sin(phi) / 2: a piece's least cell is at an end
+            cells += [(math.cos(p0) - math.cos(p0 + d)) / 2.0,
+                      (math.cos(p1 - d) - math.cos(p1)) / 2.0]
+        return min(cells)
     return 1.0 / n
 
 
@@ -226,7 +248,9 @@ VARIABLES = (
     Variable("ny", int, 4, "1", "mesh cells across the width", group="numerical", lower=1),
     Variable("mesh_grading", str, "cosine", "",
              "mesh spacing along x and y; cosine refines toward the edges, where the "
-             "fluid traction is singular", group="numerical", choices=MESH_GRADINGS,
+             "fluid traction is singular; piecewise_cosine is cosine with the magnetic "
+             "boundaries grid lines by construction (nested families)", group="numerical",
+             choices=MESH_GRADINGS,
              option="--grading"),
     Variable("steps_per_period", int, 6, "1",
              "time steps per field period (the periodic state does not depend on it; "
@@ -298,8 +322,11 @@ class SwimmerParameters:
         ``x = L0`` (and ``L - L0``) must be grid lines, so nx must leave one
         interior grid line per boundary: nx >= 2 (unidirectional, L0 < L),
         nx >= 3 (bidirectional, L0 < L/2).
-    mesh_grading : {'uniform', 'cosine'}
-        Grid spacing (cosine: refined toward the edges, see :mod:`swimmer_fmu.mesh`).
+    mesh_grading : {'uniform', 'cosine', 'piecewise_cosine'}
+        Grid spacing (cosine: refined toward the edges, the grid line nearest each
+        magnetic boundary moved onto it; piecewise_cosine: the cosine angle uniform
+        between the boundaries, which are grid lines by construction, so that e.g.
+        nx = 14, 28, 56 is exactly nested; see :mod:`swimmer_fmu.mesh`).
     steps_per_period : int
         Time steps per field period (>= 4). The default corotating integrator gives a
         periodic state that does not depend on it; transients are first order in the
@@ -375,7 +402,8 @@ class SwimmerParameters:
                 12 * self.viscosity * self.width * self.length**2
                 / (self.shear_modulus * self.thickness**3), True),
             "smallest cell along x (m)": (self.length * _smallest_cell_fraction(
-                self.nx, self.mesh_grading), True),
+                self.nx, self.mesh_grading,
+                [b / self.length for b in self.magnetic_boundaries]), True),
             "smallest cell across (m)": (self.width * _smallest_cell_fraction(
                 self.ny, self.mesh_grading), True),
         }

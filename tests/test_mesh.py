@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from swimmer_fmu.mesh import (Mesh, disk_mesh, film_mesh, sphere_mesh, triangle_areas,
-                              triangle_normals, validate_surface)
+from swimmer_fmu.mesh import (Mesh, disk_mesh, film_mesh, piecewise_cosine_points,
+                              sphere_mesh, triangle_areas, triangle_normals, validate_surface)
 
 
 # ---------------------------------------------------------------- film
 
 @pytest.mark.parametrize("nx, ny", [(1, 1), (20, 4), (7, 3)])
-@pytest.mark.parametrize("grading", ["uniform", "cosine"])
+@pytest.mark.parametrize("grading", ["uniform", "cosine", "piecewise_cosine"])
 def test_film_counts_area_and_normals(nx, ny, grading):
     L, W = 100e-6, 20e-6
     m = film_mesh(L, W, nx, ny, grading=grading)
@@ -60,7 +60,7 @@ def test_film_is_mirror_symmetric_with_alternating_diagonals():
 
 
 @pytest.mark.parametrize("lines", [(5e-6,), (5e-6, 95e-6), (33.3e-6, 50e-6)])
-@pytest.mark.parametrize("grading", ["uniform", "cosine"])
+@pytest.mark.parametrize("grading", ["uniform", "cosine", "piecewise_cosine"])
 def test_film_x_lines_land_on_grid_lines(lines, grading):
     m = film_mesh(100e-6, 20e-6, 20, 4, x_lines=lines, grading=grading)
     xs = np.unique(m.nodes[:, 0])
@@ -76,6 +76,81 @@ def test_film_x_lines_land_on_grid_lines(lines, grading):
 def test_film_x_lines_at_the_ends_are_ignored():
     m = film_mesh(1.0, 1.0, 4, 1, x_lines=(0.0, 1.0))
     np.testing.assert_allclose(np.unique(m.nodes[:, 0]), [0, 0.25, 0.5, 0.75, 1.0])
+    p = film_mesh(1.0, 1.0, 4, 1, x_lines=(0.0, 1.0), grading="piecewise_cosine")
+    np.testing.assert_array_equal(p.nodes, film_mesh(1.0, 1.0, 4, 1, grading="cosine").nodes)
+
+
+# ------------------------------------------------- piecewise cosine grading
+
+def test_piecewise_cosine_formula_and_exact_breaks():
+    """Angle uniform between the breaks, each break at its nearest cosine index."""
+    n, b = 20, 0.05
+    x = piecewise_cosine_points(n, [b, 1 - b])
+    phi_b = np.arccos(1 - 2 * b)
+    k = int(round(n * phi_b / np.pi))
+    assert k == 3                     # 20 phi_b / pi = 2.87
+    assert x[k] == b and x[n - k] == 1 - b
+    phi = np.concatenate([np.linspace(0, phi_b, k + 1),
+                          np.linspace(phi_b, np.pi - phi_b, n - 2 * k + 1)[1:],
+                          np.linspace(np.pi - phi_b, np.pi, k + 1)[1:]])
+    np.testing.assert_allclose(x, (1 - np.cos(phi)) / 2, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(x, 1 - x[::-1], rtol=0, atol=1e-15)   # mirror symmetric
+    assert np.all(np.diff(x) > 0)
+    # without breaks: the cosine grid
+    np.testing.assert_allclose(piecewise_cosine_points(n, []),
+                               (1 - np.cos(np.pi * np.arange(n + 1) / n)) / 2, atol=1e-15)
+
+
+@pytest.mark.parametrize("breaks, base, cells", [((0.05, 0.95), 7, 1), ((0.1,), 5, 1)])
+def test_piecewise_cosine_families_are_nested_and_self_similar(breaks, base, cells):
+    """nx = 7 m (ends 5 %) and nx = 5 m (end 10 %): m cells in each magnetic end, and
+    level 2 nx contains every line of level nx, each cell split at its middle angle."""
+    for m in (1, 2, 3, 4, 6, 8, 16):
+        n = base * m
+        x = piecewise_cosine_points(n, breaks)
+        assert x[cells * m] == breaks[0]
+        if m in (1, 2, 4, 8):
+            x2 = piecewise_cosine_points(2 * n, breaks)
+            np.testing.assert_allclose(x2[::2], x, rtol=0, atol=1e-15)
+            mid = (1 - np.cos(0.5 * (np.arccos(1 - 2 * x[:-1]) + np.arccos(1 - 2 * x[1:])))) / 2
+            np.testing.assert_allclose(x2[1::2], mid, rtol=0, atol=1e-14)
+    # self-similar beyond doubling: the same map i / n -> x on every level
+    x3 = piecewise_cosine_points(3 * base, breaks)
+    np.testing.assert_allclose(piecewise_cosine_points(6 * base, breaks)[::2], x3, atol=1e-15)
+    np.testing.assert_allclose(piecewise_cosine_points(9 * base, breaks)[::3], x3, atol=1e-15)
+
+
+def test_film_mesh_piecewise_cosine_places_the_magnetic_lines_without_moving_one():
+    L, W = 100e-6, 20e-6
+    lines = (5e-6, 95e-6)
+    m = film_mesh(L, W, 28, 8, x_lines=lines, grading="piecewise_cosine")
+    xs, ys = np.unique(m.nodes[:, 0]), np.unique(m.nodes[:, 1])
+    assert xs[4] == 5e-6 and xs[24] == 95e-6        # 4 cells in each end
+    np.testing.assert_allclose(xs, L * piecewise_cosine_points(28, [0.05, 0.95]),
+                               rtol=0, atol=1e-15 * L)
+    j = np.arange(9)                                # cosine across the width
+    np.testing.assert_allclose(ys, W * (1 - np.cos(np.pi * j / 8)) / 2 - W / 2, atol=1e-15 * W)
+    # the cosine grading moves line 4 of 28 (at 0.0495 L) instead: 1 % of L0 apart
+    c = np.unique(film_mesh(L, W, 28, 8, x_lines=lines, grading="cosine").nodes[:, 0])
+    assert c[4] == 5e-6
+    assert 0 < np.abs(c - xs).max() < 0.03 * 5e-6
+    u = film_mesh(L, W, 28, 8, x_lines=lines, grading="piecewise_cosine", y_grading="uniform")
+    np.testing.assert_allclose(np.unique(u.nodes[:, 1]), W * j / 8 - W / 2, atol=1e-15 * W)
+
+
+def test_piecewise_cosine_rejects_what_it_cannot_place():
+    with pytest.raises(ValueError, match=r"too few cells \(n = 3\)"):
+        piecewise_cosine_points(3, [0.3, 0.35])
+    with pytest.raises(ValueError, match="breaks must lie in"):
+        piecewise_cosine_points(4, [1.2])
+    with pytest.raises(ValueError, match="n must be an integer >= 1"):
+        piecewise_cosine_points(0, [])
+    with pytest.raises(ValueError, match="y_grading must be 'uniform' or 'cosine'"):
+        film_mesh(1.0, 1.0, 4, 2, y_grading="piecewise_cosine")
+    with pytest.raises(ValueError, match=r"x = 1.5 lies outside the film"):
+        film_mesh(1.0, 1.0, 4, 2, x_lines=(1.5,), grading="piecewise_cosine")
+    # the one required line of a 2-cell film stays interior
+    np.testing.assert_allclose(piecewise_cosine_points(2, [0.1]), [0, 0.1, 1])
 
 
 # ---------------------------------------------------------------- sphere
@@ -183,7 +258,8 @@ def test_film_rejects_bad_counts(name, value):
 
 
 def test_film_rejects_bad_options():
-    with pytest.raises(ValueError, match="grading must be 'uniform' or 'cosine', got 'log'"):
+    with pytest.raises(ValueError, match="grading must be 'uniform', 'cosine' or "
+                                         "'piecewise_cosine', got 'log'"):
         film_mesh(1.0, 1.0, 2, 2, grading="log")
     with pytest.raises(ValueError, match="grading must be .* got 'x'"):
         film_mesh(1.0, 1.0, 2, 2, y_grading="x")
@@ -271,3 +347,24 @@ def test_mesh_rejects_bad_tags():
         Mesh(nodes, tri, node_tags={"head": np.ones(3, bool)})
     with pytest.raises(ValueError, match=r"element tag 'e' must have shape \(2,\), got \(2, 1\)"):
         Mesh(nodes, tri, element_tags={"e": np.ones((2, 1), bool)})
+
+
+@pytest.mark.parametrize("design, fraction, nx, per_end", [("bidirectional", 0.05, 28, 4),
+                                                           ("unidirectional", 0.1, 20, 4)])
+def test_swimmer_parameter_piecewise_cosine(design, fraction, nx, per_end):
+    """mesh_grading='piecewise_cosine' reaches the solver's film mesh; the parameters'
+    smallest-cell check computes the smallest cell of that mesh."""
+    from swimmer_fmu import Swimmer, SwimmerParameters
+    from swimmer_fmu.params import _smallest_cell_fraction
+
+    p = SwimmerParameters(design=design, magnetic_fraction=fraction, nx=nx, ny=4,
+                          mesh_grading="piecewise_cosine")
+    sim = Swimmer(p)
+    xs = np.unique(sim.mesh.nodes[:, 0])
+    assert xs[per_end] == p.magnetic_length
+    np.testing.assert_allclose(xs, p.length * piecewise_cosine_points(
+        nx, [b / p.length for b in p.magnetic_boundaries]), rtol=0, atol=1e-15 * p.length)
+    breaks = [b / p.length for b in p.magnetic_boundaries]
+    assert _smallest_cell_fraction(nx, "piecewise_cosine", breaks) == \
+        pytest.approx(np.diff(xs).min() / p.length, rel=1e-12)
+    assert int(np.sum(sim.mesh.centroids[:, 0] < p.magnetic_length)) == 2 * per_end * 4
