@@ -518,14 +518,84 @@ def test_mesh_convergence_unidirectional():
     assert abs(us[1] - limit) < 0.15 * abs(limit), (us, limit)
 
 
+def _convergence_benchmark():
+    """benchmarks/convergence_swimmer.py as a module (its runs, warm starts, orders)."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "convergence_swimmer.py"
+    spec = importlib.util.spec_from_file_location("convergence_swimmer", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_convergence_benchmark_orders_and_warm_start():
+    """The study's helpers: the order of three levels with any refinement ratios, and
+    the warm start (a twisted static state interpolated onto a finer mesh)."""
+    cs = _convergence_benchmark()
+    h = np.array([1 / 14, 1 / 21, 1 / 28])
+    p, lim, why = cs.order_from(h, -0.3 + 0.7 * h**2)
+    assert (p, lim, why) == (pytest.approx(2.0, abs=1e-8), pytest.approx(-0.3, abs=1e-12), "")
+    assert math.isnan(cs.order_from(h, [1.0, 2.0, 1.5])[0])
+    assert "change sign" in cs.order_from(h, [1.0, 2.0, 1.5])[2]
+    assert "too little" in cs.order_from([1.0, 0.5, 0.25], [1.0, 0.5, -0.1])[2]   # grows
+    # warm start: 7x2 twisted, then onto the nested 14x4 (every 7x2 node is a 14x4 node)
+    coarse = Swimmer(cs.make_params("bidirectional", nx=7, ny=2,
+                                    mesh_grading="piecewise_cosine"))
+    coarse.advance(2 * coarse.params.period, direction=0)
+    src = cs.StaticState(coarse)
+    fine = Swimmer(cs.make_params("bidirectional", nx=14, ny=4,
+                                  mesh_grading="piecewise_cosine"))
+    cs.interpolate_state(src, fine)
+    st = fine.get_state()
+    same = st.positions.reshape(5, 15, 3)[::2, ::2].reshape(-1, 3)
+    np.testing.assert_allclose(same, coarse.positions, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(st.rotations.reshape(5, 15, 3, 3)[::2, ::2].reshape(-1, 3, 3),
+                               coarse.rotations, rtol=0, atol=1e-12)
+    assert st.time == coarse.time and st.phase == coarse.get_state().phase
+    assert np.degrees(fine.theta_max()) > 170        # the twist came along
+    assert cs.nearest_start([src], 14, 4) is src and cs.nearest_start([], 14, 4) is None
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(reason="bidirectional U* on cosine 10x2/20x4/40x8 = -0.3122, -0.3041, "
-                          "-0.2942: differences 2.6 % and 3.3 % do not yet shrink, so no "
-                          "convergence order is observed up to 40x8 (needs 80x16)",
-                   strict=False)
 def test_mesh_convergence_bidirectional():
-    us, order = _mesh_study(lambda nx, ny: bi(1.0, 300.0, nx=nx, ny=ny), 2)
-    assert order > 0.5, (us, order)
+    """Bidirectional U* converges at second order in each direction, to a limit.
+
+    The cosine meshes 10x2 / 20x4 / 40x8 show no order (U* = -0.3142, -0.3061,
+    -0.2961: the differences grow), because the error has two parts of opposite sign:
+    refining along x makes U* more negative, refining across less negative, the
+    second about twice the first, and neither is asymptotic at ny <= 4. Here the
+    nested piecewise-cosine tensor grid nx in {14, 28, 56} (2 / 4 / 8 cells per
+    magnetic end) x ny in {4, 8, 16} is run (warm starts, Newton tolerance 1e-7, as
+    ``benchmarks/convergence_swimmer.py --family grid``; about 6 min). Measured:
+    orders across 2.18 / 2.12 / 2.06 at nx = 14 / 28 / 56, the limits in ny along
+    nx: order 2.08, limit -0.291937; product Richardson of the finest 2 x 2 block
+    -0.291923."""
+    cs = _convergence_benchmark()
+    nxs, nys = (14, 28, 56), (4, 8, 16)
+    u, states = {}, []
+    for ny in nys:
+        for nx in nxs:
+            r = cs.run_case("bidirectional", 3, start=cs.nearest_start(states, nx, ny),
+                            nx=nx, ny=ny, mesh_grading="piecewise_cosine", newton_tol=1e-7)
+            states.append(r.pop("static"))
+            u[nx, ny] = r["U"]
+    limits = []
+    for nx in nxs:
+        p, lim, why = cs.order_from([1 / n for n in nys], [u[nx, ny] for ny in nys])
+        assert 1.5 < p < 2.5, (nx, p, why, u)
+        limits.append(lim)
+    p, lim, why = cs.order_from([1 / n for n in nxs], limits)
+    assert 1.5 < p < 2.5, (p, why, limits, u)
+    # along x at the finest width, second order too (1.94; at ny = 4 it is 1.48, the
+    # width not yet asymptotic); the product Richardson limit of the finest block agrees
+    px, _, why = cs.order_from([1 / n for n in nxs], [u[nx, 16] for nx in nxs])
+    assert 1.5 < px < 2.5, (px, why, u)
+    ux8 = (4 * u[56, 8] - u[28, 8]) / 3
+    ux16 = (4 * u[56, 16] - u[28, 16]) / 3
+    assert (4 * ux16 - ux8) / 3 == pytest.approx(lim, rel=1e-3)
+    assert u[56, 16] == pytest.approx(lim, rel=0.01)    # finest mesh 0.3 % off
 
 
 # ------------------------------------------------------ Newton cost per step
