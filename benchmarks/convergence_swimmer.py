@@ -22,38 +22,60 @@ the meshes are one self-similar family, and doubling nx and ny splits every cell
   unidirectional 10, 15, 20, 30, 40 x 4): the error along the length.
 * ``y``: ny refined at fixed nx (bidirectional 28 x 2, 4, 6, 8, 12, 16;
   unidirectional 20 x 2, 3, 4, 6, 8): the error across the width.
-* ``grid``: the tensor product {14, 28, 56} x {4, 8, 16} (bidirectional) or
-  {10, 20, 40} x {2, 4, 8} (unidirectional): orders along each direction on every
-  line of the grid, and the product Richardson limit of each 2 x 2 block.
+* ``grid``: the tensor product nx x ny = {14, 21, 28, 42, 56} x {2, 4, 8, 16}
+  (bidirectional) or {10, 15, 20, 30, 40} x {2, 4, 8, 16} (unidirectional): the
+  orders along every line of the grid; the sequential Richardson limits (each line
+  across extrapolated in ny, then those limits along nx; and the other way round),
+  with their orders; and the product Richardson limit (order 2 in both
+  directions) of each 2 x 2 block. This is the study that shows the orders: the
+  errors along and across have opposite signs (bidirectional), so refining both
+  together (``nested``) mixes them and shows no clean order up to 56x16.
 * ``cosine``: the former study, cosine grading with the nearest line moved onto
   x = L0: 10x2, 20x4, 28x6, 40x8 (1 / 3 / 4 / 6 cells per bidirectional end; not
   one self-similar family, so no order is expected).
 
-Orders: for every three meshes of a list with h = 1 / n (n = nx for ``x`` and
-``nested``, ny for ``y``) decreasing, the order p solves
-(U1 - U2) / (U2 - U3) = (h1^p - h2^p) / (h2^p - h3^p) (any refinement ratios), and the
-Richardson limit is U3 + (U3 - U2) h3^p / (h2^p - h3^p). When the two differences
-have opposite signs no order is observed and that is printed.
+Orders: for every three consecutive meshes of a list, and every three whose n
+doubles, with h = 1 / n (n = nx for ``x``, ``nested``, ``cosine`` and ``--meshes``, ny
+for ``y``), the order p solves (U1 - U2) / (U2 - U3) = (h1^p - h2^p) / (h2^p - h3^p)
+(any refinement ratios), and the Richardson limit is U3 + (U3 - U2) h3^p / (h2^p - h3^p).
+When the differences change sign, or no p in (0.01, 12) fits, "no order" is printed
+with the reason.
 
 Warm start (bidirectional, default for every mesh after the first of a list): the
 cold start (Mn = 300 switched on at a right angle) costs hundreds of step
 halvings on fine cosine-graded meshes (42x12: 370 s of a 409 s run). Instead the
 twisted static state (after the two static periods) of the mesh already run that
-is nearest in nx and ny is interpolated onto the next mesh (positions and nodal rotations bilinearly in the
-flat reference coordinates, rotations projected back onto SO(3)), and the next mesh
-then runs the same two static periods and the same rotating periods. The periodic
-state does not depend on the start: 28x8 warm from 14x4 gives U* = -0.29438294
-against -0.29438297 cold, 42x12 warm from 21x6 -0.29321232 against -0.29321246 cold
-(5e-7). ``--cold`` starts every mesh from the flat film.
+is nearest in nx and ny is interpolated onto the next mesh (positions and nodal
+rotations bilinearly in the flat reference coordinates, rotations projected back onto
+SO(3)), and the next mesh then runs the same two static periods and the same
+rotating periods. The periodic state does not depend on the start: 28x8 warm from
+14x4 gives U* = -0.29438294 against -0.29438297 cold, 42x12 warm from 21x6 -0.29321232
+against -0.29321246 cold (5e-7); 42x16 from three different chains of starts agrees to
+1e-5. ``--cold`` starts every mesh from the flat film. The unidirectional case has no
+static twist and always starts cold.
+
+Newton tolerance (``--newton-tol``): 1e-7 bidirectional, 1e-6 unidirectional, not the
+package's 1e-8. The residual (units of G h^3 W / L) has a round-off floor that grows
+as the cells shrink: on bidirectional 28x16 Newton stalls at 1.2-2e-8 and the first
+step fails after 20 halvings, on unidirectional 10x16 at 1-3e-7. Where both converge
+U* moves by at most 7e-8 (1e-8 -> 1e-7) and 4e-7 (1e-7 -> 1e-6) relative.
+
+Measured (README "Validation", docs/performance.md): bidirectional grid order ~2 in ny
+on every column and ~2 along nx for the limits in ny, limit U* = -0.2919 (default
+cosine 20x4 4.9 % off), 10 min; unidirectional (``--cycles 5``) limit -0.1521 (20x4
+13.1 % off), 19 min.
 
 ``--integrator`` picks the time integrator (default: the package's, corotating,
 whose periodic state has no time error: the mesh study then runs at the package's
 steps per period; the time study checks this).
 
-Run:  python benchmarks/convergence_swimmer.py --design bidirectional --family nested
-          [--no-time-study] [--cold] [--cycles 3] [--json results.jsonl]
+Run:  python benchmarks/convergence_swimmer.py --design bidirectional --family grid
+          --no-time-study [--cold] [--cycles 3] [--json runs.jsonl --reuse runs.jsonl]
+      python benchmarks/convergence_swimmer.py --design unidirectional --family grid
+          --cycles 5 --no-time-study
       python benchmarks/convergence_swimmer.py --meshes 14x4,28x8 --grading piecewise_cosine
-      python benchmarks/convergence_swimmer.py [--quick] [--uniform]   (the former study)
+      python benchmarks/convergence_swimmer.py [--quick] [--uniform]   (the former study:
+          time steps, then cosine 10x2, 20x4, 28x6, 40x8)
 """
 
 import argparse
@@ -113,8 +135,9 @@ FAMILIES = {
 
 INTEGRATOR = {}
 
-#: Newton tolerance of the mesh study (residual in units of G h^3 W / L; package 1e-8)
-NEWTON_TOL = 1e-7
+#: Newton tolerance of the mesh study per design (residual in units of G h^3 W / L;
+#: the package's default is 1e-8, at or below the round-off floor of fine meshes)
+NEWTON_TOL = {"bidirectional": 1e-7, "unidirectional": 1e-6}
 
 
 def make_params(design, **kw):
@@ -352,9 +375,9 @@ def main(argv=None):
     ap.add_argument("--no-time-study", action="store_true", help="meshes only")
     ap.add_argument("--cold", action="store_true",
                     help="start every bidirectional mesh from the flat film (no warm start)")
-    ap.add_argument("--newton-tol", type=float, default=NEWTON_TOL,
-                    help=f"Newton tolerance of the mesh study (default {NEWTON_TOL:g}; the "
-                         "package's is 1e-8, see above)")
+    ap.add_argument("--newton-tol", type=float,
+                    help="Newton tolerance of the mesh study (default 1e-7 bidirectional, "
+                         "1e-6 unidirectional; the package's is 1e-8, see above)")
     ap.add_argument("--json", metavar="PATH",
                     help="append one JSON line per mesh run to PATH")
     ap.add_argument("--reuse", metavar="PATH",
@@ -395,6 +418,11 @@ def time_study(design, args, tmesh):
         r = run_case(design, args.cycles, nx=tmesh[0], ny=tmesh[1], steps_per_period=n)
         us.append(r["U"])
         print(f"{n:>12d} {r['U']:>12.6f} {r['theta']:>14.3f} {r['wall']:>8.1f}", flush=True)
+    spread = (max(us) - min(us)) / abs(us[-1])
+    if spread < 1e-5:
+        print(f"U* does not depend on the step (spread {spread:.1e} of U*, the level of "
+              "the Newton tolerance and the periodicity): no time error to extrapolate")
+        return
     p, lim = order3(*us[1:])
     print(f"observed order (32/64/128): {fmt_order(p, lim)}")
     if not math.isnan(lim):
@@ -406,8 +434,9 @@ def mesh_study(design, args, grading, meshes, direction):
     # the corotating periodic state does not depend on dt: the package default
     mesh_steps = 32 if args.integrator == "backward_euler" else \
         SwimmerParameters().steps_per_period
-    print(f"-- mesh ({grading}, {mesh_steps} steps/period, Newton tolerance "
-          f"{args.newton_tol:g})")
+    tol = args.newton_tol or NEWTON_TOL[design]
+    print(f"-- mesh ({grading}, {mesh_steps} steps/period, Newton tolerance {tol:g}, "
+          f"{args.cycles} rotating periods)")
     print(f"{'mesh':>8} {'nodes':>6} {'end cells':>9} {'U*':>12} {'last change':>11} "
           f"{'theta_max deg':>14} {'start':>6} {'wall s':>8}")
     stored = []
@@ -417,8 +446,7 @@ def mesh_study(design, args, grading, meshes, direction):
     rows, states = [], []
     for nx, ny in meshes:
         want = dict(design=design, nx=nx, ny=ny, grading=grading,
-                    steps_per_period=mesh_steps, newton_tol=args.newton_tol,
-                    cycles=args.cycles)
+                    steps_per_period=mesh_steps, newton_tol=tol, cycles=args.cycles)
         old = [r for r in stored if all(r.get(k) == v for k, v in want.items())]
         if old:
             r = dict(old[-1])
@@ -426,8 +454,7 @@ def mesh_study(design, args, grading, meshes, direction):
         else:
             start = None if args.cold else nearest_start(states, nx, ny)
             r = run_case(design, args.cycles, start=start, nx=nx, ny=ny,
-                         mesh_grading=grading, steps_per_period=mesh_steps,
-                         newton_tol=args.newton_tol)
+                         mesh_grading=grading, steps_per_period=mesh_steps, newton_tol=tol)
             static = r.pop("static")
             if static is not None:
                 states.append(static)

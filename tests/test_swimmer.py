@@ -510,8 +510,10 @@ def _mesh_study(make, twist_periods):
 
 @pytest.mark.slow
 def test_mesh_convergence_unidirectional():
-    """Cosine meshes 10x2, 20x4, 40x8 (about 6 min). Measured: U* = -0.2218,
-    -0.1700, -0.1555, order 1.83, limit -0.1499 (20x4 is 13 % off)."""
+    """Cosine meshes 10x2, 20x4, 40x8 (about 70 s). Measured: U* = -0.22429,
+    -0.17199, -0.15730, order 1.83, limit -0.15156 (20x4 is 13.5 % off). The width
+    error dominates this sequence, so it looks asymptotic; the tensor-grid limit
+    (README, ``convergence_swimmer.py --family grid``) is -0.1521, 0.3 % away."""
     us, order = _mesh_study(lambda nx, ny: uni(10.0, 10.0, nx=nx, ny=ny), 0)
     assert 1.0 < order < 3.0, (us, order)
     limit = us[2] + (us[2] - us[1]) / (2**order - 1)
@@ -564,11 +566,11 @@ def test_mesh_convergence_bidirectional():
 
     The cosine meshes 10x2 / 20x4 / 40x8 show no order (U* = -0.3142, -0.3061,
     -0.2961: the differences grow), because the error has two parts of opposite sign:
-    refining along x makes U* more negative, refining across less negative, the
-    second about twice the first, and neither is asymptotic at ny <= 4. Here the
+    refining along x makes U* more negative, refining across less negative (the
+    larger part), and the first is not asymptotic at ny <= 4. Here the
     nested piecewise-cosine tensor grid nx in {14, 28, 56} (2 / 4 / 8 cells per
     magnetic end) x ny in {4, 8, 16} is run (warm starts, Newton tolerance 1e-7, as
-    ``benchmarks/convergence_swimmer.py --family grid``; about 6 min). Measured:
+    ``benchmarks/convergence_swimmer.py --family grid``; 231 s measured). Measured:
     orders across 2.18 / 2.12 / 2.06 at nx = 14 / 28 / 56, the limits in ny along
     nx: order 2.08, limit -0.291937; product Richardson of the finest 2 x 2 block
     -0.291923."""
