@@ -263,12 +263,23 @@ def test_onset_thinner_film_twists_later(onset):
     mns, thin = series(onset, panel, "cosine 10x2, W/h = 25")
     _, thick = series(onset, panel, "cosine 10x2")
     assert np.all(np.diff(thin) > 0), thin
-    assert np.all(thin[1:4] < thick[1:4] - 10), (thin, thick)        # Mn = 10, 30, 100
+    assert np.all(thin[1:4] < thick[1:4]), (thin, thick)             # Mn = 10, 30, 100
     film = dict(paper.FILM, width_thickness=paper.THIN_WIDTH_THICKNESS)
     for mn, th in zip(mns[1:4], thin[1:4]):
         own = math.degrees(paper.strip_twist(mn, **film)["theta_moments"])
         other = math.degrees(paper.strip_twist(mn, **paper.FILM)["theta_moments"])
         assert abs(th - own) < 0.5 * abs(th - other), (mn, th, own, other)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the thinner film's lag was meant to exceed 10 deg at Mn = 10, 30, 100; measured on "
+    "10x2: 116.7 / 147.0 / 166.6 deg against 143.1 / 164.6 / 174.7 deg, so 26.4 / 17.6 / "
+    "8.1 deg: at Mn = 100 both films are near the 180 deg limit and the lag is smaller"))
+def test_onset_thinner_film_lags_by_more_than_10_degrees(onset):
+    panel = "static twist between the ends' moments"
+    _, thin = series(onset, panel, "cosine 10x2, W/h = 25")
+    _, thick = series(onset, panel, "cosine 10x2")
+    assert np.all(thin[1:4] < thick[1:4] - 10), (thin, thick)        # Mn = 10, 30, 100
 
 
 def test_full_settings_are_the_package_defaults():
