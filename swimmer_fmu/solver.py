@@ -537,6 +537,16 @@ class Swimmer:
         for k in range(3):
             np.add.at(w, tri[:, k], area / 3.0)
         self._weights = w / w.sum()
+        # piecewise-linear functions of the reference x on the columns of nodes
+        # (the twist modes of a cold start, :meth:`_twist_start`)
+        xs = nodes[:, 0]
+        knots = np.unique(np.round(xs / L, 9)) * L
+        j = np.clip(np.searchsorted(knots, xs + 1e-9 * L, side="right") - 1, 0, knots.size - 2)
+        t = np.clip((xs - knots[j]) / (knots[j + 1] - knots[j]), 0.0, 1.0)
+        basis = np.zeros((n, knots.size))
+        basis[np.arange(n), j] = 1.0 - t
+        basis[np.arange(n), j + 1] += t
+        self._twist_basis = basis
         self.shell = ShellModel(nodes, tri, p.youngs_modulus, p.poisson_ratio, p.thickness)
         mt = traction_force_matrix(nodes, tri)
         self._mt = mt.toarray() if hasattr(mt, "toarray") else np.asarray(mt, float)
@@ -722,7 +732,7 @@ class Swimmer:
 
     # ------------------------------------------------------------ time steps
     def _newton(self, dt, B_vec, X0, Q0, D, u0=None, Q_start=None, frame=None,
-                far_stop=True):
+                far_stop=True, progress_r0=None):
         """Newton iterations of one implicit step; None when they fail.
 
         The drag acts on the nodal velocity ``v = w0 + u / dt + spin x u``
@@ -732,6 +742,8 @@ class Swimmer:
         triangular solves); otherwise it is rebuilt at the current iterate.
         Nothing is carried from one step to the next but the state, so a run
         restored with :meth:`set_state` repeats the original one bit for bit.
+        ``progress_r0``: the residual at the start of a globalized solve that
+        this one finishes; its progress is then reported from there.
         """
         p = self.params
         n = self.n_nodes
@@ -755,6 +767,8 @@ class Swimmer:
             if r is None:
                 return None
             self.last_residuals.append(rn)
+            if progress_r0 is not None:
+                self._report_progress(progress_r0, rn)
             if rn <= tol:
                 self.last_newton_iterations = it
                 return u, Q, drag, f_mag
@@ -807,7 +821,8 @@ class Swimmer:
             self._progress_shown = frac
             hook(self, frac)
 
-    def _damped_newton(self, dt, B_vec, X0, Q0, D, frame, max_iterations=None):
+    def _damped_newton(self, dt, B_vec, X0, Q0, D, frame, max_iterations=None, start=None,
+                       progress_r0=None):
         """Newton with the turn of each increment capped (globalization).
 
         For a step that starts far from its solution: a strong field switched on
@@ -817,7 +832,9 @@ class Swimmer:
         so that no nodal triad or mesh edge turns by more than ``_TURN_CAP``
         (0.5 rad), the range in which linearized rotations mean something; the
         residual is that of the unchanged step equation, so the answer is the
-        same implicit step. Once two increments in a row are taken whole,
+        same implicit step. It starts from ``start = (u, Q)`` if given (the
+        twisted start of :meth:`_twist_start`), else from the step's start
+        configuration. Once two increments in a row are taken whole,
         :meth:`_newton` finishes from the iterate (quadratic convergence, chord
         reuse). It gives up after ``max_iterations`` iterations (default
         ``6 max_newton_iterations``), or when 20 iterations in a row have not
@@ -827,11 +844,11 @@ class Swimmer:
         n = self.n_nodes
         tol = self.params.newton_tol
         w0, spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
-        u, Q = np.zeros((n, 3)), Q0.copy()
+        u, Q = (np.zeros((n, 3)), Q0.copy()) if start is None else start
         sc = self._dof_scale
         tdof, rdof = self._tdof, self._rdof
         whole = 0
-        r0 = None
+        r0 = progress_r0
         factorizations = 0
         history = []
         if max_iterations is None:
@@ -842,7 +859,8 @@ class Swimmer:
                 return None
             r0 = rn if r0 is None else r0
             if rn <= tol or whole >= 2:
-                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
+                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False,
+                                   progress_r0=r0)
                 self.last_factorizations += factorizations
                 return out
             history.append(rn)
@@ -985,12 +1003,7 @@ class Swimmer:
         t0 = _time.perf_counter()
         _, K = self.shell.forces(X, Q, tangent=True)
         t1 = _time.perf_counter()
-        A = D * (1.0 / dt + extra)
-        if spin[0] != 0.0:
-            n3 = D.shape[0]
-            A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
-        Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
-        np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
+        A = self._translation_block(X, D, dt, spin, B_vec, extra)
         Kt = K.toarray()
         Kt[np.ix_(self._tdof, self._tdof)] += A
         sc = self._dof_scale
@@ -1007,6 +1020,85 @@ class Swimmer:
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
         return lu
+
+    def _translation_block(self, X, D, dt, spin, B_vec, extra=0.0):
+        """The fluid and magnetic part of the tangent, on the translations (3N, 3N):
+        ``D (I (1 / dt + extra) + [spin x]) - K_mag``."""
+        A = D * (1.0 / dt + extra)
+        if spin[0] != 0.0:
+            n3 = D.shape[0]
+            A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
+        Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
+        np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
+        return A
+
+    def _twist_start(self, dt, B_vec, X0, Q0, D, frame):
+        """A start for Newton far from the step's solution: the film twisted about
+        its own axis, the twist solved on a reduced basis; ``(u, Q)`` or None.
+
+        A strong field switched on at a right angle to the magnetization turns the
+        magnetic parts by up to a right angle within one step, and the film between
+        them twists. Newton's linearized rotations cannot reach that from the flat
+        film (its first increments turn the ends by tens of radians). Here every
+        cross-section ``x = const`` of the reference film turns rigidly, exactly,
+        about the film's long axis through its centroid (the principal axis of the
+        nodes at the start of the step) by an angle ``theta(x)``, piecewise linear
+        between the reference columns of nodes. Newton on that reduced problem
+        (one unknown per column; the residual projected on the twist modes, the
+        coupled tangent projected likewise, each increment capped at 1 rad) sets the
+        twist where the projected residual has fallen a thousandfold (at most
+        ``max_newton_iterations`` iterations, without a dense factorization of the
+        full system). Full Newton then finishes the unchanged step equation from
+        there, so the answer is the same implicit step; only the start differs.
+        Also returns the residual of the untwisted start (for progress reports).
+        """
+        n = self.n_nodes
+        p = self.params
+        w0, spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        N = self._twist_basis
+        k = N.shape[1]
+        wts = self._weights
+        c = wts @ X0
+        r0 = X0 - c
+        _, vecs = np.linalg.eigh((r0 * wts[:, None]).T @ r0)
+        e = vecs[:, -1]                                  # the film's long axis
+        tdof, rdof = self._tdof, self._rdof
+        theta = np.zeros(k)
+        g0 = r_first = None
+        eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+        for _ in range(p.max_newton_iterations):
+            R = rotation_update(eye, (N @ theta)[:, None] * e)
+            X = c + np.einsum("nij,nj->ni", R, r0)
+            Q = R @ Q0
+            u = X - X0
+            r, rn, _, _ = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
+            if r is None:
+                return None
+            if g0 is None:
+                r_first = rn
+            self._report_progress(r_first, rn)
+            phi = np.zeros((6 * n, k))                   # d(state) / d(theta)
+            phi[tdof] = (np.cross(e, X - c)[:, :, None] * N[:, None, :]).reshape(3 * n, k)
+            phi[rdof] = (e[None, :, None] * N[:, None, :]).reshape(3 * n, k)
+            g = phi.T @ r
+            gn = float(np.linalg.norm(g))
+            g0 = gn if g0 is None else g0
+            if gn <= 1e-3 * g0:
+                break
+            t0 = _time.perf_counter()
+            _, K = self.shell.forces(X, Q, tangent=True)
+            self.timings["shell_assembly"] += _time.perf_counter() - t0
+            Kp = K @ phi
+            Kp[tdof] += self._translation_block(X, D, dt, spin, B_vec) @ phi[tdof]
+            try:
+                d = -np.linalg.solve(phi.T @ Kp, g)
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(d)):
+                return None
+            big = float(np.max(np.abs(d)))
+            theta = theta + (d if big <= 1.0 else d / big)
+        return u, Q, r_first
 
     def _drag_matrix(self, X):
         t0 = _time.perf_counter()
@@ -1069,6 +1161,12 @@ class Swimmer:
         if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
             out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
         if out is None and globalize == "quick" and st.field > 0:
+            start = self._twist_start(dt, B_vec, X0, st.rotations, D, frame)
+            if start is not None:
+                out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame,
+                                          max_iterations=2 * p.max_newton_iterations,
+                                          start=start[:2], progress_r0=start[2])
+        if out is None and globalize == "quick" and st.field > 0:
             out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame,
                                       max_iterations=2 * p.max_newton_iterations)
         elif out is None and globalize and st.field > 0:
@@ -1126,7 +1224,8 @@ class Swimmer:
                 h = remaining  # land exactly
             # Globalized tries: once right after a first try that failed far
             # outside Newton's reach, at the same length ("quick": a damped
-            # Newton of at most 2 max_newton_iterations), and once per step as
+            # Newton of at most 2 max_newton_iterations from the twisted start
+            # of _twist_start, then from the unchanged film), and once per step as
             # the fifth try in a row (at dt / 16) after four failures ("full":
             # pseudo-transient continuation). On fine cosine meshes (41x9) both
             # fail and the halvings resolve the snap in time, as before.

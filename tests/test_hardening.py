@@ -310,7 +310,7 @@ def _resistance(mu):
 
 def test_a_cold_start_reports_its_progress_from_inside_the_step():
     """The cold start of the bidirectional default is solved at full length by the
-    globalized (damped) Newton: one step, and the sub-step hook reports the
+    globalized Newton (twisted start, damped Newton): one step, and the sub-step hook reports the
     progress of that solve (increasing fractions in (0, 1)) while it runs."""
     p = SwimmerParameters(nx=10, ny=2)
     sim = Swimmer(p)
@@ -351,3 +351,34 @@ def test_cli_progress_moves_during_a_cut_first_step(tmp_path, capsys):
     assert code == 0
     err = capsys.readouterr().err
     assert "(sub-steps of step 1)" in err
+
+
+def test_the_twisted_start_solves_the_same_cold_step_with_few_factorizations(monkeypatch):
+    """The cold start of the bidirectional default (Mn = 300 switched on at a right
+    angle to the magnetization) is globalized from a reduced twist solve: the
+    film's cross-sections turned exactly about its axis (Swimmer._twist_start).
+    It solves the same implicit step as the damped Newton from the flat film, in
+    far fewer factorizations. Measured (the failed first try included): 7
+    factorizations against 34 on 10x2, the two solutions 7e-10 L apart; on 20x4
+    5 against 32, 4e-12 L apart."""
+    p = SwimmerParameters(nx=10, ny=2)
+    runs = {}
+    for name in ("twisted", "flat"):
+        sim = Swimmer(p)
+        if name == "flat":
+            monkeypatch.setattr(sim, "_twist_start", lambda *a: None)
+        count = [0]
+        try_step = sim._try_step
+
+        def counted(dt, globalize=False, sim=sim, count=count, try_step=try_step):
+            ok = try_step(dt, globalize)
+            count[0] += sim.last_factorizations
+            return ok
+
+        monkeypatch.setattr(sim, "_try_step", counted)
+        sim.advance(sim.dt, direction=0)
+        runs[name] = (count[0], sim.positions, sim.twist_profile()[1])
+    (nt, xt, tt), (nf, xf, tf) = runs["twisted"], runs["flat"]
+    assert np.max(np.abs(xt - xf)) < 1e-7 * p.length
+    assert np.max(np.abs(tt)) > np.radians(80)          # a twisted film, not the flat one
+    assert nt <= 10 and nf > 2 * nt, (nt, nf)
