@@ -44,6 +44,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from . import _stokes_compiled as _compiled
+
 #: eta below which the semi-analytic rule is used (verified in tests/test_stokes.py).
 ETA_NEAR = 2.0
 #: eta below which the Gauss product rule replaces the far (midpoint) rule.
@@ -105,6 +107,19 @@ def stokeslet_blocks(r):
 
 def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR, vertex=None):
     """Integrals of K N_a over triangles, accurate for any x (also on the triangle).
+
+    Computed by the compiled form (``_stokes_compiled``, numba) when numba is
+    installed, else by :func:`semi_analytic_pairs_array`; the two agree to
+    round-off. Parameters and result as there.
+    """
+    if _compiled.AVAILABLE:
+        g, gw = gauss_legendre01(n_angular)
+        return _compiled.semi_analytic_pairs(x, Y, g, gw, vertex)
+    return semi_analytic_pairs_array(x, Y, n_angular, vertex)
+
+
+def semi_analytic_pairs_array(x, Y, n_angular=N_ANGULAR, vertex=None):
+    """Integrals of K N_a over triangles (whole-batch array form of the rule).
 
     Parameters
     ----------

@@ -407,3 +407,40 @@ def test_bad_mesh_is_rejected():
     with pytest.raises(ValueError, match="non-finite"):
         traction_force_matrix(np.where(np.arange(12)[:, None] == 3, np.nan, m.nodes),
                               m.triangles)
+
+
+def test_compiled_semi_analytic_rule_equals_the_array_form():
+    """The compiled (numba) semi-analytic rule computes the same integrals as the
+    whole-batch array form, to round-off, for every kind of pair: singular (x a
+    vertex, the one-sub-triangle path), x in the plane inside and outside the
+    triangle, on an edge's line, off the plane above and below, far and near,
+    and skewed (aspect ratio 50) triangles."""
+    from swimmer_fmu import _stokes_compiled as compiled
+    if not compiled.AVAILABLE:
+        pytest.skip("numba is not installed: the package uses the array form")
+    rng = np.random.default_rng(7)
+    Y = rng.normal(size=(60, 3, 3))
+    Y[:10, 2] = Y[:10, 0] + 0.02 * (Y[:10, 2] - Y[:10, 0]) + (Y[:10, 1] - Y[:10, 0]) * 0.5
+    bary = rng.dirichlet(np.ones(3), size=60)
+    inside = np.einsum("pa,paj->pj", bary, Y)
+    e1, e2 = Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]
+    nrm = np.cross(e1, e2)
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    xs = [inside,                                           # in the plane, inside
+          inside + 0.3 * nrm,                               # above
+          inside - 1e-3 * nrm,                              # just below
+          Y[:, 0] + 1.7 * e1,                               # on an edge's line, outside
+          Y[:, 0] - 0.8 * e1 - 0.9 * e2 + 0.05 * nrm,       # off the plane, beside it
+          Y[:, 0] + 3.0 * (e1 + e2)]                        # farther out
+    g, gw = q.gauss_legendre01(q.N_ANGULAR)
+    for x in xs:
+        want = q.semi_analytic_pairs_array(x, Y)
+        got = compiled.semi_analytic_pairs(x, Y, g, gw)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * np.max(np.abs(want)))
+    vertex = np.arange(60) % 3
+    x = Y[np.arange(60), vertex]
+    want = q.semi_analytic_pairs_array(x, Y, vertex=vertex)
+    got = compiled.semi_analytic_pairs(x, Y, g, gw, vertex)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * np.max(np.abs(want)))
+    # and the dispatching entry point uses it
+    np.testing.assert_array_equal(q.semi_analytic_pairs(x, Y, vertex=vertex), got)
