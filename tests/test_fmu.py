@@ -2,6 +2,7 @@
 fmpy (Python) and libcosim (C++, through libcosimpy). Coarse meshes keep it short."""
 
 import ctypes
+import importlib.util
 import math
 import shutil
 import subprocess
@@ -508,13 +509,24 @@ def test_a_c_host_runs_the_fmu_as_the_readme_says(unzipped, md, tmp_path, fmu):
     assert "ChiralSwimmer 0.1" in r.stderr          # the FMU's log reached the host
 
 
-@pytest.mark.xfail(strict=True, reason=(
+_EXIT_ABORT = (
     "pythonfmu 0.7.0 with scipy loaded: a C host that returns from main() aborts in the "
     "exit handlers (glibc 'free(): corrupted unsorted chunks' in libgfortran's "
     "close_units, exit status -6) after all its work; reproduced with a trivial pythonfmu "
     "FMU that only imports scipy.linalg. Hosts can leave with _exit() after "
-    "fmi2FreeInstance (see the README)."))
+    "fmi2FreeInstance (see the README). With numba loaded in the host (the compiled "
+    "quadrature, a dependency) the abort did not occur in any run: 4 of 4 clean exits, "
+    "and 1 of 1 abort with the compiled rule switched off; not understood, so no fix is "
+    "claimed")
+
+
+@pytest.mark.xfail(importlib.util.find_spec("numba") is None, strict=True, reason=_EXIT_ABORT)
 def test_a_c_host_exits_cleanly_through_exit_handlers(unzipped, md, tmp_path):
+    """A C host that leaves through the normal exit handlers exits with status 0.
+
+    Without numba this is the known abort (strict expected failure, reason above).
+    With numba, which the package loads for its compiled quadrature, it passes: the
+    test then guards that it keeps passing."""
     r, _ = _run_c_host(unzipped, md, tmp_path, quick_exit=False)
     assert len(r.stdout.splitlines()) == 8            # the work itself was done
     assert r.returncode == 0, r.stderr[-300:]
