@@ -515,7 +515,7 @@ _EXIT_ABORT = (
     "close_units, exit status -6) after all its work; reproduced with a trivial pythonfmu "
     "FMU that only imports scipy.linalg. Hosts can leave with _exit() after "
     "fmi2FreeInstance (see the README). With numba loaded in the host (the compiled "
-    "quadrature, a dependency) the abort did not occur in any run: 4 of 4 clean exits, "
+    "quadrature, a dependency) the abort did not occur in any run: 5 of 5 clean exits, "
     "and 1 of 1 abort with the compiled rule switched off; not understood, so no fix is "
     "claimed")
 
