@@ -39,6 +39,7 @@ __all__ = [
     "element_moments",
     "reference_moments",
     "magnetic_forces",
+    "magnetic_force_magnitudes",
     "magnetic_stiffness",
 ]
 
@@ -129,6 +130,21 @@ def magnetic_forces(positions, triangles, moments_ref, B):
     X = np.asarray(positions, float)
     tri = np.asarray(triangles)
     fe = _element_forces(X[tri], moments_ref, np.asarray(B, float))
+    f = np.zeros_like(X)
+    for k in range(3):
+        np.add.at(f, tri[:, k], fe[:, k])
+    return f
+
+
+def magnetic_force_magnitudes(positions, triangles, moments_ref, B):
+    """Nodal sums of the magnitudes of the element loads, (N, 3), N.
+
+    The same sums as :func:`magnetic_forces`, of ``|f_e|`` component by
+    component: the scale of the round-off in the assembled load.
+    """
+    X = np.asarray(positions, float)
+    tri = np.asarray(triangles)
+    fe = np.abs(_element_forces(X[tri], moments_ref, np.asarray(B, float)))
     f = np.zeros_like(X)
     for k in range(3):
         np.add.at(f, tri[:, k], fe[:, k])

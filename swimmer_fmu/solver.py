@@ -531,6 +531,7 @@ class Swimmer:
         rows = np.repeat(d3, 9, axis=1).ravel()
         cols = np.tile(d3, (1, 9)).ravel()
         self._mag_flat = rows * (3 * n) + cols  # flat indices into (3N, 3N)
+        self._mag_dofs = d3                     # (Em, 9) translation DOFs of the blocks
         e = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
         self._edges = np.unique(e, axis=0)  # mesh edges, for the turn of an increment
         w = np.zeros(n)
@@ -565,6 +566,7 @@ class Swimmer:
         self._progress = (None, 0.0, 1.0)   # (substep hook, step fraction done, try's share)
         self._progress_shown = 0.0
         self.last_residuals = []
+        self.last_residual_floor = 0.0
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
                         "shell_assembly": 0.0, "tangent_assembly": 0.0, "newton_solve": 0.0}
@@ -730,6 +732,14 @@ class Swimmer:
         The factorized tangent is reused while the residual falls at least
         fivefold per iteration (a chord step costs one residual and one pair of
         triangular solves); otherwise it is rebuilt at the current iterate.
+
+        Converged when the residual norm is at most ``newton_tol`` or, after a
+        factorization in this call, at most its round-off floor at the last
+        factorized iterate (:meth:`_round_off_floor`, kept in
+        ``last_residual_floor``): on fine meshes the round-off of the summed
+        element forces, set by the rounding of the node positions, can exceed
+        the tolerance, and no iterate gets reliably below it. On coarse meshes
+        the floor is far below the default tolerance and changes nothing.
         Nothing is carried from one step to the next but the state, so a run
         restored with :meth:`set_state` repeats the original one bit for bit.
         """
@@ -749,13 +759,15 @@ class Swimmer:
         else:
             w0, spin = frame
         lu, rn_prev = None, math.inf
+        floor = 0.0   # round-off floor of rn at the last factorization of this call
+        self.last_residual_floor = floor
         for it in range(p.max_newton_iterations + 1):
             X = X0 + u
             r, rn, drag, f_mag = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
             if r is None:
                 return None
             self.last_residuals.append(rn)
-            if rn <= tol:
+            if rn <= tol or rn <= floor:
                 self.last_newton_iterations = it
                 return u, Q, drag, f_mag
             # diverging or stalled: give up early, the caller cuts the step
@@ -766,9 +778,14 @@ class Swimmer:
             if it == p.max_newton_iterations:
                 return None
             if lu is None or rn > 0.2 * rn_prev:
-                lu = self._factor_tangent(X, Q, D, dt, spin, B_vec)
-                if lu is None:
+                vel = w0 + u / dt
+                if spin[0] != 0.0:
+                    vel = vel + np.cross(spin, u)
+                fac = self._factor_tangent(X, Q, D, dt, spin, B_vec, vel=vel)
+                if fac is None:
                     return None
+                lu, floor = fac
+                self.last_residual_floor = floor
             rn_prev = rn
             t2 = _time.perf_counter()
             sc = self._dof_scale
@@ -916,9 +933,43 @@ class Swimmer:
         r[tdof] += drag - f_mag.ravel()
         if not np.all(np.isfinite(r)):
             return None, None, None, None
-        rn = math.sqrt(float(np.sum((r[tdof] * self.params.length) ** 2)
-                             + np.sum(r[self._rdof] ** 2))) / self._moment_scale
-        return r, rn, drag, f_mag
+        return r, self._residual_norm(r), drag, f_mag
+
+    def _residual_norm(self, r):
+        """Norm of a residual-like vector (6N,) in units of the moment scale
+        (forces times the film length)."""
+        return math.sqrt(float(np.sum((r[self._tdof] * self.params.length) ** 2)
+                               + np.sum(r[self._rdof] ** 2))) / self._moment_scale
+
+    def _round_off_floor(self, X, K, Km, f_abs, D, vel, B_vec):
+        """Round-off floor of the residual norm at positions ``X`` (units of ``|r|``).
+
+        The residual sums element internal forces, the drag ``D v`` and the
+        magnetic element loads. Its round-off has two parts: the rounding of
+        the state itself (positions carry ``eps |X|``, rotations ``eps`` rad),
+        which the stiffnesses turn into forces, and the cancellation of the
+        summed terms. First-order bound, component by component::
+
+            eps (|K_shell| q + |K_mag| |X| + sum_e |f_e| + |D| |v| + sum_e |f_mag,e|)
+
+        with ``q = (|X|, 1)`` per node (translations, rotations), ``K`` the shell
+        tangent (sparse), ``Km`` the magnetic element blocks, ``f_abs`` the
+        assembled element force magnitudes and ``v`` the velocities the drag
+        acts on; the floor is its norm in the units of :meth:`_residual`. A
+        residual below it is zero to working precision.
+        """
+        eps = np.finfo(float).eps
+        n = self.n_nodes
+        ax = np.abs(X)
+        q = np.ones((n, 6))
+        q[:, :3] = ax
+        noise = abs(K) @ q.ravel() + f_abs
+        km = np.einsum("eij,ej->ei", np.abs(Km), ax[self._mag_tri].reshape(-1, 9))
+        tn = np.bincount(self._mag_dofs.ravel(), km.ravel(), 3 * n)
+        tn += np.abs(D) @ np.abs(np.asarray(vel).ravel())
+        tn += magnetics.magnetic_force_magnitudes(X, self._mag_tri, self._mag_m, B_vec).ravel()
+        noise[self._tdof] += tn
+        return eps * self._residual_norm(noise)
 
     def _pseudo_transient(self, dt, B_vec, X0, Q0, D, frame):
         """Solve the same implicit step by pseudo-transient continuation.
@@ -975,21 +1026,24 @@ class Swimmer:
             u, Q, r, rn = u1, Q1, r1, rn1
         return None
 
-    def _factor_tangent(self, X, Q, D, dt, spin, B_vec, extra=0.0):
+    def _factor_tangent(self, X, Q, D, dt, spin, B_vec, extra=0.0, vel=None):
         """LU factors of the coupled tangent at (X, Q), units equilibrated.
 
         The tangent is ``K_shell + P_t^T (D (I / dt + [spin x]) - K_mag) P_t``
         (6N, 6N); rows and columns of translations are scaled by the film length
-        so that its entries are commensurate.
+        so that its entries are commensurate. With ``vel`` (the velocities the
+        drag acts on at X) returns ``(lu, floor)``, ``floor`` the residual's
+        round-off floor there (:meth:`_round_off_floor`). None if it fails.
         """
         t0 = _time.perf_counter()
-        _, K = self.shell.forces(X, Q, tangent=True)
+        _, K, f_abs = self.shell._assemble(X, Q, True)
         t1 = _time.perf_counter()
         A = D * (1.0 / dt + extra)
         if spin[0] != 0.0:
             n3 = D.shape[0]
             A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
         Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
+        floor = None if vel is None else self._round_off_floor(X, K, Km, f_abs, D, vel, B_vec)
         np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
         Kt = K.toarray()
         Kt[np.ix_(self._tdof, self._tdof)] += A
@@ -1006,7 +1060,7 @@ class Swimmer:
         self.timings["tangent_assembly"] += t2 - t1
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
-        return lu
+        return lu if vel is None else (lu, floor)
 
     def _drag_matrix(self, X):
         t0 = _time.perf_counter()
