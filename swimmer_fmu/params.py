@@ -332,7 +332,17 @@ class SwimmerParameters:
         periodic state that does not depend on it; transients are first order in the
         step, so use 16-32 to resolve them.
     newton_tol : float
-        Relative residual tolerance of the Newton iterations, in (0, 1e-2].
+        Relative residual tolerance of the Newton iterations, in (0, 1e-2]: the
+        norm of the step equation's residual, forces times the film length and
+        moments, in units of the moment scale ``G h^3 W / L``. A Newton iterate
+        whose residual is at most ``newton_tol`` is accepted. The residual cannot
+        go below the round-off of its own evaluation (the node positions are
+        known to ``eps |x|``, which the stiffness of small cells turns into
+        forces): where that floor, estimated at each tangent factorization, is
+        above ``newton_tol`` (fine cosine meshes, e.g. 56 x 11, where it is
+        ~1e-8), an iterate at or below the floor is accepted instead. On coarser
+        meshes the floor is far below the default 1e-8 (~1e-10 on 20 x 4) and
+        plays no part.
     max_newton_iterations : int
         Newton iterations per step before the step is cut (>= 1).
     max_step_cuts : int

@@ -1,0 +1,94 @@
+"""Newton's convergence test knows the round-off floor of its residual.
+
+The residual norm cannot go below the round-off of its own evaluation (node
+positions carry ``eps |x|``, which the stiffness of small cells turns into
+forces). Newton accepts an iterate at that floor even when ``newton_tol`` is
+below it; it does not accept a residual above both. On the coarse default
+meshes the floor is far below the default tolerance, so nothing changes there.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from swimmer_fmu import Swimmer, SwimmerParameters
+
+COARSE = dict(nx=10, ny=2)
+#: a sub-step of the cold start short enough for plain Newton (2^-20 of a step)
+TINY = 2.0 ** -20
+
+
+@pytest.fixture(autouse=True)
+def _quiet_linalg():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        yield
+
+
+def test_a_residual_at_its_floor_is_accepted_below_the_tolerance(monkeypatch):
+    """newton_tol = 1e-14 is far below the floor of a 10x2 residual (~1.5e-10):
+    Newton stops at the floor (above the tolerance, at most the floor) instead of
+    wandering there until the no-progress rule gives up; with the floor taken
+    away, the same try fails."""
+    p = SwimmerParameters(**COARSE, newton_tol=1e-14)
+    sim = Swimmer(p)
+    assert sim._try_step(sim.dt * TINY)
+    rn, floor = sim.last_residuals[-1], sim.last_residual_floor
+    assert p.newton_tol < rn <= floor < 1e-9
+
+    bare = Swimmer(p)
+    monkeypatch.setattr(bare, "_round_off_floor", lambda *args: 0.0)
+    assert not bare._try_step(bare.dt * TINY)
+    # it got as low as the floor-aware run, and then no lower
+    assert min(bare.last_residuals) > p.newton_tol
+    assert min(bare.last_residuals) < 10 * floor
+
+
+def test_a_residual_above_tolerance_and_floor_is_not_accepted():
+    """One Newton iteration of the cold start leaves a residual of order 0.1,
+    far above the tolerance and the floor: the try fails."""
+    p = SwimmerParameters(**COARSE, max_newton_iterations=1, max_step_cuts=0)
+    sim = Swimmer(p)
+    assert not sim._try_step(sim.dt * TINY)
+    rn, floor = sim.last_residuals[-1], sim.last_residual_floor
+    assert 0.0 < floor < 1e-9
+    assert rn > 1e3 * max(p.newton_tol, floor)
+
+
+def test_the_floor_is_far_below_the_default_tolerance_on_coarse_meshes():
+    """The default first step on 10x2 and 20x4: the floor (measured 1.5e-10 and
+    6.6e-10) stays below 0.1 newton_tol at every factorization, so the
+    floor-aware test cannot change a coarse run."""
+    for nx, ny in ((10, 2), (20, 4)):
+        sim = Swimmer(SwimmerParameters(nx=nx, ny=ny))
+        floors = []
+        newton = sim._newton
+
+        def recorded(*args, **kw):
+            out = newton(*args, **kw)
+            floors.append(sim.last_residual_floor)
+            return out
+
+        sim._newton = recorded
+        sim.advance(sim.dt, direction=0)
+        assert floors and max(floors) < 0.1 * sim.params.newton_tol
+
+
+def test_the_floor_bounds_the_round_off_of_the_residual():
+    """The floor bounds what rounding the positions does to the residual: at a
+    converged 10x2 state, the shell forces with every coordinate changed by up
+    to one ulp (``x (1 + eps xi)``, ``|xi| <= 1``) differ by less than the floor
+    (measured 5.4e-11 against 1.5e-10; two ulps give 1.6e-10)."""
+    p = SwimmerParameters(**COARSE)
+    sim = Swimmer(p)
+    assert sim._try_step(sim.dt * TINY)
+    floor = sim.last_residual_floor
+    X, Q = sim.positions, sim.rotations
+    eps = np.finfo(float).eps
+    r0 = sim.shell.forces(X, Q, tangent=False)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        r1 = sim.shell.forces(X * (1 + eps * rng.uniform(-1, 1, X.shape)), Q,
+                              tangent=False)[0]
+        assert 0.0 < sim._residual_norm(r1 - r0) < floor
