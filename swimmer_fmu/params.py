@@ -340,7 +340,8 @@ class SwimmerParameters:
         known to ``eps |x|``, which the stiffness of small cells turns into
         forces): where that floor, estimated at each tangent factorization, is
         above ``newton_tol`` (fine cosine meshes, e.g. 56 x 11, where it is
-        ~1e-8), an iterate at or below the floor is accepted instead. On coarser
+        ~1e-8), an iterate at or below the floor is accepted instead, once the
+        iterations no longer lower the residual fivefold there. On coarser
         meshes the floor is far below the default 1e-8 (~1e-10 on 20 x 4) and
         plays no part.
     max_newton_iterations : int

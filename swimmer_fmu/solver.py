@@ -733,13 +733,15 @@ class Swimmer:
         fivefold per iteration (a chord step costs one residual and one pair of
         triangular solves); otherwise it is rebuilt at the current iterate.
 
-        Converged when the residual norm is at most ``newton_tol`` or, after a
-        factorization in this call, at most its round-off floor at the last
-        factorized iterate (:meth:`_round_off_floor`, kept in
-        ``last_residual_floor``): on fine meshes the round-off of the summed
-        element forces, set by the rounding of the node positions, can exceed
-        the tolerance, and no iterate gets reliably below it. On coarse meshes
-        the floor is far below the default tolerance and changes nothing.
+        Converged when the residual norm is at most ``newton_tol``, or when it
+        is at most its round-off floor (:meth:`_round_off_floor` at the last
+        factorized iterate of this call, kept in ``last_residual_floor``) and
+        the last iteration no longer lowered it fivefold (the rate below which
+        the tangent is rebuilt): Newton has then stopped making progress at the
+        floor. On fine meshes the round-off of the summed element forces, set
+        by the rounding of the node positions, can exceed the tolerance, and no
+        iterate gets reliably below it. On coarse meshes the floor is far below
+        the default tolerance and changes nothing.
         Nothing is carried from one step to the next but the state, so a run
         restored with :meth:`set_state` repeats the original one bit for bit.
         """
@@ -767,7 +769,7 @@ class Swimmer:
             if r is None:
                 return None
             self.last_residuals.append(rn)
-            if rn <= tol or rn <= floor:
+            if rn <= tol or (rn <= floor and rn > 0.2 * rn_prev):
                 self.last_newton_iterations = it
                 return u, Q, drag, f_mag
             # diverging or stalled: give up early, the caller cuts the step

@@ -28,14 +28,19 @@ def _quiet_linalg():
 
 def test_a_residual_at_its_floor_is_accepted_below_the_tolerance(monkeypatch):
     """newton_tol = 1e-14 is far below the floor of a 10x2 residual (~1.5e-10):
-    Newton stops at the floor (above the tolerance, at most the floor) instead of
-    wandering there until the no-progress rule gives up; with the floor taken
-    away, the same try fails."""
+    Newton stops at the floor (above the tolerance, at most the floor) once an
+    iteration no longer lowers the residual fivefold, instead of wandering there
+    until the no-progress rule gives up (measured: ... 2.2e-4, 2.3e-11, 3.2e-12,
+    1.7e-12, accepted); with the floor taken away, the same try fails."""
     p = SwimmerParameters(**COARSE, newton_tol=1e-14)
     sim = Swimmer(p)
     assert sim._try_step(sim.dt * TINY)
-    rn, floor = sim.last_residuals[-1], sim.last_residual_floor
+    res, floor = sim.last_residuals, sim.last_residual_floor
+    rn = res[-1]
     assert p.newton_tol < rn <= floor < 1e-9
+    assert rn > 0.2 * res[-2]
+    # an iterate below the floor that was still converging fast was not accepted
+    assert res[-2] <= floor and res[-2] < 0.2 * res[-3]
 
     bare = Swimmer(p)
     monkeypatch.setattr(bare, "_round_off_floor", lambda *args: 0.0)
@@ -92,3 +97,20 @@ def test_the_floor_bounds_the_round_off_of_the_residual():
         r1 = sim.shell.forces(X * (1 + eps * rng.uniform(-1, 1, X.shape)), Q,
                               tangent=False)[0]
         assert 0.0 < sim._residual_norm(r1 - r0) < floor
+
+
+@pytest.mark.slow
+def test_the_default_film_on_56x11_takes_its_first_step():
+    """The default bidirectional film on the cosine 56x11 mesh takes its first
+    step from the flat film (it used to raise SwimmerConvergenceError: sub-steps
+    at the smallest allowed length wandered at 1-2e-8, just above newton_tol,
+    until the no-progress rule rejected them). Measured on a loaded 2-core
+    machine: 573 s, 69 tries (34 sub-steps, the first at dt / 2^20, the
+    smallest that max_step_cuts = 20 allows), 496 tangent factorizations;
+    18 sub-steps were accepted at their floor, at residuals up to 3.0e-8
+    (floors 1.1e-8 to 1.7e-7). The static twist, 182.11 deg, is that of 41x9
+    (182.08 deg)."""
+    sim = Swimmer(SwimmerParameters(nx=56, ny=11))
+    sim.advance(sim.dt, direction=0)
+    assert sim.time == pytest.approx(sim.dt, rel=1e-12)
+    assert 175.0 < np.degrees(sim.theta_max()) < 190.0
