@@ -531,6 +531,7 @@ class Swimmer:
         rows = np.repeat(d3, 9, axis=1).ravel()
         cols = np.tile(d3, (1, 9)).ravel()
         self._mag_flat = rows * (3 * n) + cols  # flat indices into (3N, 3N)
+        self._mag_dofs = d3                     # (Em, 9) translation DOFs of the blocks
         e = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
         self._edges = np.unique(e, axis=0)  # mesh edges, for the turn of an increment
         w = np.zeros(n)
@@ -575,6 +576,7 @@ class Swimmer:
         self._progress = (None, 0.0, 1.0)   # (substep hook, step fraction done, try's share)
         self._progress_shown = 0.0
         self.last_residuals = []
+        self.last_residual_floor = 0.0
         self.equilibrium_residual = np.zeros(2)
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
                         "shell_assembly": 0.0, "tangent_assembly": 0.0, "newton_solve": 0.0}
@@ -740,6 +742,16 @@ class Swimmer:
         The factorized tangent is reused while the residual falls at least
         fivefold per iteration (a chord step costs one residual and one pair of
         triangular solves); otherwise it is rebuilt at the current iterate.
+
+        Converged when the residual norm is at most ``newton_tol``, or when it
+        is at most its round-off floor (:meth:`_round_off_floor` at the last
+        factorized iterate of this call, kept in ``last_residual_floor``) and
+        the last iteration no longer lowered it fivefold (the rate below which
+        the tangent is rebuilt): Newton has then stopped making progress at the
+        floor. On fine meshes the round-off of the summed element forces, set
+        by the rounding of the node positions, can exceed the tolerance, and no
+        iterate gets reliably below it. On coarse meshes the floor is far below
+        the default tolerance and changes nothing.
         Nothing is carried from one step to the next but the state, so a run
         restored with :meth:`set_state` repeats the original one bit for bit.
         ``progress_r0``: the residual at the start of a globalized solve that
@@ -753,7 +765,6 @@ class Swimmer:
         u = np.zeros((n, 3)) if u0 is None else u0.copy()
         Q = Q0.copy() if Q_start is None else Q_start.copy()
         self.last_residuals = []
-        self.last_factorizations = 0
         self.first_turn = 0.0
         tdof, rdof = self._tdof, self._rdof
         if frame is None:
@@ -761,6 +772,8 @@ class Swimmer:
         else:
             w0, spin = frame
         lu, rn_prev = None, math.inf
+        floor = 0.0   # round-off floor of rn at the last factorization of this call
+        self.last_residual_floor = floor
         for it in range(p.max_newton_iterations + 1):
             X = X0 + u
             r, rn, drag, f_mag = self._residual(dt, B_vec, X0, u, Q, D, w0, spin)
@@ -769,7 +782,7 @@ class Swimmer:
             self.last_residuals.append(rn)
             if progress_r0 is not None:
                 self._report_progress(progress_r0, rn)
-            if rn <= tol:
+            if rn <= tol or (rn <= floor and rn > 0.2 * rn_prev):
                 self.last_newton_iterations = it
                 return u, Q, drag, f_mag
             # diverging or stalled: give up early, the caller cuts the step
@@ -780,9 +793,14 @@ class Swimmer:
             if it == p.max_newton_iterations:
                 return None
             if lu is None or rn > 0.2 * rn_prev:
-                lu = self._factor_tangent(X, Q, D, dt, spin, B_vec)
-                if lu is None:
+                vel = w0 + u / dt
+                if spin[0] != 0.0:
+                    vel = vel + np.cross(spin, u)
+                fac = self._factor_tangent(X, Q, D, dt, spin, B_vec, vel=vel)
+                if fac is None:
                     return None
+                lu, floor = fac
+                self.last_residual_floor = floor
             rn_prev = rn
             t2 = _time.perf_counter()
             sc = self._dof_scale
@@ -849,7 +867,6 @@ class Swimmer:
         tdof, rdof = self._tdof, self._rdof
         whole = 0
         r0 = progress_r0
-        factorizations = 0
         history = []
         if max_iterations is None:
             max_iterations = 6 * self.params.max_newton_iterations
@@ -861,7 +878,6 @@ class Swimmer:
             if rn <= tol or whole >= 2:
                 out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False,
                                    progress_r0=r0)
-                self.last_factorizations += factorizations
                 return out
             history.append(rn)
             if rn > 1e6 * r0:
@@ -873,7 +889,6 @@ class Swimmer:
             lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec)
             if lu is None:
                 return None
-            factorizations += 1
             delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
             if not np.all(np.isfinite(delta)):
                 return None
@@ -934,9 +949,43 @@ class Swimmer:
         r[tdof] += drag - f_mag.ravel()
         if not np.all(np.isfinite(r)):
             return None, None, None, None
-        rn = math.sqrt(float(np.sum((r[tdof] * self.params.length) ** 2)
-                             + np.sum(r[self._rdof] ** 2))) / self._moment_scale
-        return r, rn, drag, f_mag
+        return r, self._residual_norm(r), drag, f_mag
+
+    def _residual_norm(self, r):
+        """Norm of a residual-like vector (6N,) in units of the moment scale
+        (forces times the film length)."""
+        return math.sqrt(float(np.sum((r[self._tdof] * self.params.length) ** 2)
+                               + np.sum(r[self._rdof] ** 2))) / self._moment_scale
+
+    def _round_off_floor(self, X, K, Km, f_abs, D, vel, B_vec):
+        """Round-off floor of the residual norm at positions ``X`` (units of ``|r|``).
+
+        The residual sums element internal forces, the drag ``D v`` and the
+        magnetic element loads. Its round-off has two parts: the rounding of
+        the state itself (positions carry ``eps |X|``, rotations ``eps`` rad),
+        which the stiffnesses turn into forces, and the cancellation of the
+        summed terms. First-order bound, component by component::
+
+            eps (|K_shell| q + |K_mag| |X| + sum_e |f_e| + |D| |v| + sum_e |f_mag,e|)
+
+        with ``q = (|X|, 1)`` per node (translations, rotations), ``K`` the shell
+        tangent (sparse), ``Km`` the magnetic element blocks, ``f_abs`` the
+        assembled element force magnitudes and ``v`` the velocities the drag
+        acts on; the floor is its norm in the units of :meth:`_residual`. A
+        residual below it is zero to working precision.
+        """
+        eps = np.finfo(float).eps
+        n = self.n_nodes
+        ax = np.abs(X)
+        q = np.ones((n, 6))
+        q[:, :3] = ax
+        noise = abs(K) @ q.ravel() + f_abs
+        km = np.einsum("eij,ej->ei", np.abs(Km), ax[self._mag_tri].reshape(-1, 9))
+        tn = np.bincount(self._mag_dofs.ravel(), km.ravel(), 3 * n)
+        tn += np.abs(D) @ np.abs(np.asarray(vel).ravel())
+        tn += magnetics.magnetic_force_magnitudes(X, self._mag_tri, self._mag_m, B_vec).ravel()
+        noise[self._tdof] += tn
+        return eps * self._residual_norm(noise)
 
     def _pseudo_transient(self, dt, B_vec, X0, Q0, D, frame):
         """Solve the same implicit step by pseudo-transient continuation.
@@ -964,16 +1013,13 @@ class Swimmer:
             return None
         r_start = rn
         tau = tau0 = 1e-5 * dt
-        factorizations = 0
         sc = self._dof_scale
         tdof, rdof = self._tdof, self._rdof
         for _ in range(6 * self.params.max_newton_iterations):
             if tau > 100.0 * dt or rn <= tol:
                 out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
-                self.last_factorizations += factorizations
                 return out
             lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec, extra=1.0 / tau)
-            factorizations += 1
             if lu is None:
                 return None
             delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
@@ -993,17 +1039,20 @@ class Swimmer:
             u, Q, r, rn = u1, Q1, r1, rn1
         return None
 
-    def _factor_tangent(self, X, Q, D, dt, spin, B_vec, extra=0.0):
+    def _factor_tangent(self, X, Q, D, dt, spin, B_vec, extra=0.0, vel=None):
         """LU factors of the coupled tangent at (X, Q), units equilibrated.
 
         The tangent is ``K_shell + P_t^T (D (I / dt + [spin x]) - K_mag) P_t``
         (6N, 6N); rows and columns of translations are scaled by the film length
-        so that its entries are commensurate.
+        so that its entries are commensurate. With ``vel`` (the velocities the
+        drag acts on at X) returns ``(lu, floor)``, ``floor`` the residual's
+        round-off floor there (:meth:`_round_off_floor`). None if it fails.
         """
         t0 = _time.perf_counter()
-        _, K = self.shell.forces(X, Q, tangent=True)
+        _, K, f_abs = self.shell._assemble(X, Q, True)
         t1 = _time.perf_counter()
-        A = self._translation_block(X, D, dt, spin, B_vec, extra)
+        A, Km = self._translation_block(X, D, dt, spin, B_vec, extra)
+        floor = None if vel is None else self._round_off_floor(X, K, Km, f_abs, D, vel, B_vec)
         Kt = K.toarray()
         Kt[np.ix_(self._tdof, self._tdof)] += A
         sc = self._dof_scale
@@ -1019,18 +1068,19 @@ class Swimmer:
         self.timings["tangent_assembly"] += t2 - t1
         self.timings["newton_solve"] += t3 - t2
         self.last_factorizations += 1
-        return lu
+        return lu if vel is None else (lu, floor)
 
     def _translation_block(self, X, D, dt, spin, B_vec, extra=0.0):
         """The fluid and magnetic part of the tangent, on the translations (3N, 3N):
-        ``D (I (1 / dt + extra) + [spin x]) - K_mag``."""
+        ``D (I (1 / dt + extra) + [spin x]) - K_mag``; returns it and the magnetic
+        element blocks ``K_mag`` (Em, 9, 9)."""
         A = D * (1.0 / dt + extra)
         if spin[0] != 0.0:
             n3 = D.shape[0]
             A += (D.reshape(n3, -1, 3) @ _skew(spin)).reshape(n3, n3)
         Km = magnetics.magnetic_stiffness(X, self._mag_tri, self._mag_m, B_vec)
         np.subtract.at(A.reshape(-1), self._mag_flat, Km.ravel())
-        return A
+        return A, Km
 
     def _twist_start(self, dt, B_vec, X0, Q0, D, frame):
         """A start for Newton far from the step's solution: the film twisted about
@@ -1089,7 +1139,7 @@ class Swimmer:
             _, K = self.shell.forces(X, Q, tangent=True)
             self.timings["shell_assembly"] += _time.perf_counter() - t0
             Kp = K @ phi
-            Kp[tdof] += self._translation_block(X, D, dt, spin, B_vec) @ phi[tdof]
+            Kp[tdof] += self._translation_block(X, D, dt, spin, B_vec)[0] @ phi[tdof]
             try:
                 d = -np.linalg.solve(phi.T @ Kp, g)
             except np.linalg.LinAlgError:
@@ -1157,9 +1207,13 @@ class Swimmer:
         Rp = rotation_update(Rx[None], w[None])[0]
         u0 = (X0 - c0) @ Rp.T + c0 + (Rx @ st.velocity) * dt - X0
         Qs = Rp[None] @ st.rotations
-        out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
-        if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
-            out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain start
+        self.last_factorizations = 0      # every factorization of this try
+        out = None
+        if globalize != "quick":          # (a quick retry follows a try that just failed
+            # far out from this same start: its Newton would repeat that)
+            out = self._newton(dt, B_vec, X0, st.rotations, D, u0, Qs, frame)
+            if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
+                out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain
         if out is None and globalize == "quick" and st.field > 0:
             start = self._twist_start(dt, B_vec, X0, st.rotations, D, frame)
             if start is not None:
@@ -1211,6 +1265,11 @@ class Swimmer:
         finally:
             self._progress = (None, 0.0, 1.0)  # hold no reference to the caller's hook
 
+    def _field_is_still(self):
+        """True when the field does not turn during a step (``direction`` 0 or
+        zero frequency)."""
+        return self._state.direction == 0 or self.params.frequency == 0
+
     def _substeps_loop(self, dt, on_substep):
         h_min = dt / 2.0**self.params.max_step_cuts
         remaining, h = dt, dt
@@ -1249,9 +1308,16 @@ class Swimmer:
                     f"{self.params.max_step_cuts}); the swimmer is left at its last "
                     "converged state", self.time, h)
             elif far == "unused" and failures == 0 and not globalize and \
-                    self.first_turn > _FAR_TURN:
+                    self.first_turn > _FAR_TURN and self._field_is_still():
                 # far outside Newton's reach (not a step too long for the
-                # dynamics): the same step again, globalized, before any halving
+                # dynamics): the same step again, globalized, before any halving.
+                # Only in a still field, where the step ends near an equilibrium
+                # that one long step reaches as well as many short ones; in a
+                # rotating field the snap is a transient whose course decides the
+                # state the film settles into (a unidirectional film started by a
+                # strong rotating field, solved in one long step, settled tilted
+                # 3.4 deg at U* = 0.189 instead of aligned at 0.268), so it is
+                # resolved in time by the halvings
                 far = "due"
             else:
                 if globalize != "quick":

@@ -640,3 +640,45 @@ def test_exact_rigid_update_changes_the_newton_path_not_the_solution(monkeypatch
     assert sim.last_factorizations >= 1
     np.testing.assert_allclose(sim.positions, a, rtol=0, atol=1e-7 * p.length)
     assert np.max(np.abs(sim.positions - a)) > 0  # the paths did differ
+
+
+def test_a_rotating_field_cold_start_is_resolved_in_time():
+    """A strong field that rotates from the first step (unidirectional, Fn = 30,
+    M* = 10, Mn = 300, from the flat film): the first try fails far outside
+    Newton's reach, as the bidirectional cold start does, but in a rotating field
+    the snap is a transient whose course decides where the film settles. It is cut
+    into sub-steps (not solved in one long step), and two step histories, the
+    default 16 steps per period and 64 short steps over the first period, reach the
+    same periodic state, aligned with the rotation axis. Measured: both U* =
+    -0.26810, twists 6e-9 rad apart, axis 0.006 deg off x; solved in one long step
+    from a twisted film (the still-field cold start's path) the same start settled
+    tilted 3.4 deg at U* = -0.189. On 20x4 (on 10x2 both paths settle alike); about 13 s."""
+    p = uni(30.0, 300.0, steps_per_period=16, nx=20, ny=4)
+    runs = []
+    for history in ("default", "short"):
+        sim = Swimmer(p)
+        tries = []
+        try_step = sim._try_step
+
+        def counted(dt, globalize=False, tries=tries, try_step=try_step):
+            tries.append(dt)
+            return try_step(dt, globalize)
+
+        sim._try_step = counted
+        if history == "default":
+            sim.advance(p.period, direction=1)
+        else:
+            for _ in range(64):
+                sim.advance(p.period / 64, direction=1)
+        sim._try_step = try_step
+        out = sim.run(cycles=3, direction=1)
+        X = sim.positions
+        _, vecs = np.linalg.eigh((X - X.mean(0)).T @ (X - X.mean(0)))
+        tilt = math.degrees(math.acos(min(1.0, abs(vecs[0, -1]))))
+        runs.append((out.swimming_speed / p.speed_scale, sim.twist_profile()[1], tilt, tries))
+    (ua, ta, tilt_a, tries_a), (ub, tb, tilt_b, _) = runs
+    assert min(tries_a) < p.period / 16 / 2          # the default start was cut
+    assert ub == pytest.approx(ua, rel=1e-4)
+    np.testing.assert_allclose(tb, ta, atol=1e-5)
+    assert tilt_a < 0.5 and tilt_b < 0.5
+    assert abs(ua) > 0.2
