@@ -261,8 +261,9 @@ VARIABLES = (
              "(corotating: the periodic state does not depend on the step) or in the "
              "laboratory frame (backward_euler)", group="numerical", choices=INTEGRATORS),
     Variable("newton_tol", float, 1e-8, "",
-             "relative residual tolerance of the Newton iterations", group="numerical",
-             lower=0.0, upper=1e-2, upper_inclusive=True),
+             "residual tolerance of the Newton iterations (forces times L and moments, "
+             "in units of G h^3 W / L)", group="numerical", lower=0.0, upper=1e-2,
+             upper_inclusive=True),
     Variable("max_newton_iterations", int, 25, "1",
              "Newton iterations per step before the step is halved", group="numerical",
              lower=1),
@@ -332,7 +333,7 @@ class SwimmerParameters:
         periodic state that does not depend on it; transients are first order in the
         step, so use 16-32 to resolve them.
     newton_tol : float
-        Relative residual tolerance of the Newton iterations, in (0, 1e-2]: the
+        Residual tolerance of the Newton iterations, in (0, 1e-2]: the
         norm of the step equation's residual, forces times the film length and
         moments, in units of the moment scale ``G h^3 W / L``. A Newton iterate
         whose residual is at most ``newton_tol`` is accepted. The residual cannot
