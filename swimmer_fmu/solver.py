@@ -1215,14 +1215,15 @@ class Swimmer:
             if out is None and np.max(np.abs(u0)) > 1e-9 * p.length:
                 out = self._newton(dt, B_vec, X0, st.rotations, D, None, None, frame)  # plain
         if out is None and globalize == "quick" and st.field > 0:
+            # the damped Newton from the twisted film; from the unchanged film only
+            # if the twist solve itself fails (it never rescued a step that the
+            # twisted start lost: on 56x11 both fail, the second after 41 more
+            # factorizations)
             start = self._twist_start(dt, B_vec, X0, st.rotations, D, frame)
-            if start is not None:
-                out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame,
-                                          max_iterations=2 * p.max_newton_iterations,
-                                          start=start[:2], progress_r0=start[2])
-        if out is None and globalize == "quick" and st.field > 0:
             out = self._damped_newton(dt, B_vec, X0, st.rotations, D, frame,
-                                      max_iterations=2 * p.max_newton_iterations)
+                                      max_iterations=2 * p.max_newton_iterations,
+                                      start=None if start is None else start[:2],
+                                      progress_r0=None if start is None else start[2])
         elif out is None and globalize and st.field > 0:
             out = self._pseudo_transient(dt, B_vec, X0, st.rotations, D, frame)
         if out is None:
@@ -1284,7 +1285,7 @@ class Swimmer:
             # Globalized tries: once right after a first try that failed far
             # outside Newton's reach, at the same length ("quick": a damped
             # Newton of at most 2 max_newton_iterations from the twisted start
-            # of _twist_start, then from the unchanged film), and once per step as
+            # of _twist_start; in a still field only), and once per step as
             # the fifth try in a row (at dt / 16) after four failures ("full":
             # pseudo-transient continuation). On fine cosine meshes (41x9) both
             # fail and the halvings resolve the snap in time, as before.
