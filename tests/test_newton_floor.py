@@ -109,7 +109,9 @@ def test_the_default_film_on_56x11_takes_its_first_step():
     smallest that max_step_cuts = 20 allows), 496 tangent factorizations;
     18 sub-steps were accepted at their floor, at residuals up to 3.0e-8
     (floors 1.1e-8 to 1.7e-7). The static twist, 182.11 deg, is that of 41x9
-    (182.08 deg)."""
+    (182.08 deg). With the twisted cold start in front (it fails on 56x11, 40
+    factorizations): 636 s, 74 tries, 495 factorizations, 182.11 deg, while the
+    test suite ran beside it."""
     sim = Swimmer(SwimmerParameters(nx=56, ny=11))
     sim.advance(sim.dt, direction=0)
     assert sim.time == pytest.approx(sim.dt, rel=1e-12)
