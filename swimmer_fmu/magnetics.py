@@ -129,11 +129,7 @@ def magnetic_forces(positions, triangles, moments_ref, B):
     """
     X = np.asarray(positions, float)
     tri = np.asarray(triangles)
-    fe = _element_forces(X[tri], moments_ref, np.asarray(B, float))
-    f = np.zeros_like(X)
-    for k in range(3):
-        np.add.at(f, tri[:, k], fe[:, k])
-    return f
+    return _nodal_sums(X, tri, _element_forces(X[tri], moments_ref, np.asarray(B, float)))
 
 
 def magnetic_force_magnitudes(positions, triangles, moments_ref, B):
@@ -144,7 +140,12 @@ def magnetic_force_magnitudes(positions, triangles, moments_ref, B):
     """
     X = np.asarray(positions, float)
     tri = np.asarray(triangles)
-    fe = np.abs(_element_forces(X[tri], moments_ref, np.asarray(B, float)))
+    return _nodal_sums(X, tri, np.abs(_element_forces(X[tri], moments_ref,
+                                                      np.asarray(B, float))))
+
+
+def _nodal_sums(X, tri, fe):
+    """Element vertex loads ``fe`` (Em, 3, 3) summed into nodal loads (N, 3)."""
     f = np.zeros_like(X)
     for k in range(3):
         np.add.at(f, tri[:, k], fe[:, k])

@@ -793,10 +793,8 @@ class Swimmer:
             if it == p.max_newton_iterations:
                 return None
             if lu is None or rn > 0.2 * rn_prev:
-                vel = w0 + u / dt
-                if spin[0] != 0.0:
-                    vel = vel + np.cross(spin, u)
-                fac = self._factor_tangent(X, Q, D, dt, spin, B_vec, vel=vel)
+                fac = self._factor_tangent(X, Q, D, dt, spin, B_vec,
+                                           vel=self._drag_velocity(u, dt, w0, spin))
                 if fac is None:
                     return None
                 lu, floor = fac
@@ -876,9 +874,8 @@ class Swimmer:
                 return None
             r0 = rn if r0 is None else r0
             if rn <= tol or whole >= 2:
-                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False,
-                                   progress_r0=r0)
-                return out
+                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False,
+                                    progress_r0=r0)
             history.append(rn)
             if rn > 1e6 * r0:
                 return None
@@ -941,15 +938,20 @@ class Swimmer:
         self.timings["shell_assembly"] += _time.perf_counter() - t0
         f_mag = magnetics.magnetic_forces(X, self._mag_tri, self._mag_m, B_vec)
         r = np.array(f_int, float, copy=True)
-        vel = w0 + u / dt
-        if spin[0] != 0.0:
-            vel += np.cross(spin, u)
-        drag = D @ vel.ravel()
+        drag = D @ self._drag_velocity(u, dt, w0, spin).ravel()
         tdof = self._tdof
         r[tdof] += drag - f_mag.ravel()
         if not np.all(np.isfinite(r)):
             return None, None, None, None
         return r, self._residual_norm(r), drag, f_mag
+
+    @staticmethod
+    def _drag_velocity(u, dt, w0, spin):
+        """The nodal velocities the drag acts on, ``w0 + u / dt + spin x u`` (N, 3)."""
+        vel = w0 + u / dt
+        if spin[0] != 0.0:
+            vel += np.cross(spin, u)
+        return vel
 
     def _residual_norm(self, r):
         """Norm of a residual-like vector (6N,) in units of the moment scale
@@ -1017,8 +1019,7 @@ class Swimmer:
         tdof, rdof = self._tdof, self._rdof
         for _ in range(6 * self.params.max_newton_iterations):
             if tau > 100.0 * dt or rn <= tol:
-                out = self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
-                return out
+                return self._newton(dt, B_vec, X0, Q0, D, u, Q, frame, far_stop=False)
             lu = self._factor_tangent(X0 + u, Q, D, dt, spin, B_vec, extra=1.0 / tau)
             if lu is None:
                 return None
