@@ -55,11 +55,13 @@ import math
 import numbers
 from dataclasses import dataclass
 
+from .mesh import GRADINGS, piecewise_cosine_points
+
 __all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
            "MESH_GRADINGS", "INTEGRATORS"]
 
 DESIGNS = ("bidirectional", "unidirectional")
-MESH_GRADINGS = ("uniform", "cosine", "piecewise_cosine")
+MESH_GRADINGS = GRADINGS       # the mesh module's gradings, by the same names
 INTEGRATORS = ("corotating", "backward_euler")
 
 
@@ -103,29 +105,18 @@ def _check_int(name, value, minimum):
 def _smallest_cell_fraction(n, grading, breaks=()):
     """Smallest cell of an n-cell grid on [0, 1] (cosine: (1 - cos(pi / n)) / 2).
 
-    'piecewise_cosine' (:func:`swimmer_fmu.mesh.piecewise_cosine_points`): the cosine
-    angle uniform between the ``breaks`` (fractions in (0, 1)), each break at the index
-    of its nearest cosine line; without breaks it is the cosine grid.
+    'piecewise_cosine': the grid of :func:`swimmer_fmu.mesh.piecewise_cosine_points`
+    with the ``breaks`` (fractions in (0, 1)) as grid lines (0 when two of them fall
+    on one line: no mesh); without breaks it is the cosine grid.
     """
     if grading == "cosine" or (grading == "piecewise_cosine" and not breaks):
         return (1.0 - math.cos(math.pi / n)) / 2.0
     if grading == "piecewise_cosine":
-        phis = [0.0] + [math.acos(1.0 - 2.0 * b) for b in sorted(breaks)] + [math.pi]
-        idx = [0]
-        for phi in phis[1:-1]:
-            a = n * phi / math.pi
-            k = int(math.floor(a + 0.5)) if a < 0.5 * n else n - int(math.floor(n - a + 0.5))
-            idx.append(min(max(k, 1), n - 1))
-        idx.append(n)
-        cells = []
-        for (p0, p1), (i0, i1) in zip(zip(phis, phis[1:]), zip(idx, idx[1:])):
-            if i1 <= i0:
-                return 0.0  # two breaks on one line: no mesh
-            d = (p1 - p0) / (i1 - i0)
-            # x = (1 - cos phi) / 2 and x' = sin(phi) / 2: a piece's least cell is at an end
-            cells += [(math.cos(p0) - math.cos(p0 + d)) / 2.0,
-                      (math.cos(p1 - d) - math.cos(p1)) / 2.0]
-        return min(cells)
+        try:
+            x = piecewise_cosine_points(n, breaks)
+        except ValueError:
+            return 0.0
+        return float((x[1:] - x[:-1]).min())
     return 1.0 / n
 
 
