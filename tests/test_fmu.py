@@ -31,16 +31,6 @@ OUTPUTS = ["position.x", "position.y", "position.z", "velocity.x", "velocity.y",
 
 
 @pytest.fixture(scope="session")
-def fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmu") / "ChiralSwimmer.fmu"
-    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out)],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
-    assert f"built {out}" in r.stdout
-    return out
-
-
-@pytest.fixture(scope="session")
 def unzipped(fmu, tmp_path_factory):
     return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("fmu_x")))
 
