@@ -1,17 +1,46 @@
-"""The README's commands and its Python example stay true."""
+"""The README and the docs pages stay true: the two commands, the variable table, and
+every Python block, run as a user would run it (from a directory holding
+``dist/ChiralSwimmer.fmu``)."""
 
 import pathlib
 import re
+import shutil
+import subprocess
+import sys
 import warnings
 
 import numpy as np
 import pytest
 
-README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+PAGES = [README] + sorted((ROOT / "docs").glob("*.md"))
 
 
-def _blocks(lang):
-    return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), re.S)
+def _python_blocks(path):
+    return re.findall(r"```python\n(.*?)```", path.read_text(), re.S)
+
+
+def _readme_block(marker):
+    found = [b for b in _python_blocks(README) if marker in b]
+    assert len(found) == 1, f"one README Python block with {marker!r}, found {len(found)}"
+    return found[0]
+
+
+QUICK_START, FMU_EXAMPLE = "Swimmer(p)", "simulate_fmu"
+
+
+def _run(code, name, workdir, fmu, monkeypatch):
+    """Run a block as a script in ``workdir``, with the FMU where the docs say it is."""
+    dist = workdir / "dist"
+    dist.mkdir(exist_ok=True)
+    shutil.copy(fmu, dist / "ChiralSwimmer.fmu")
+    monkeypatch.chdir(workdir)
+    ns = {"__name__": "__main__", "print": lambda *a, **k: None}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exec(compile(code, name, "exec"), ns)
+    return ns
 
 
 def test_readme_opens_with_main_job_and_test_commands():
@@ -20,16 +49,16 @@ def test_readme_opens_with_main_job_and_test_commands():
     assert "\n" not in main and "\n" not in tests
     assert "python -m controllers.demo" in main
     assert tests.endswith("python -m pytest")
-    ci = (README.parent / ".ci" / "run").read_text()
-    assert tests in ci
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert tests in ci.splitlines()          # CI runs exactly the README's test command
 
 
-def test_readme_python_example_runs():
-    code = _blocks("python")[0]
-    ns = {}
+def test_readme_python_example_runs(tmp_path, monkeypatch):
+    ns = {"__name__": "__main__", "print": lambda *a, **k: None}
+    monkeypatch.chdir(tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        exec(compile(code.replace("print(", "(lambda *a: None)("), "README", "exec"), ns)
+        exec(compile(_readme_block(QUICK_START), "README", "exec"), ns)
     out, p, sim, state = ns["out"], ns["p"], ns["sim"], ns["state"]
     u_star = out.swimming_speed / p.speed_scale
     assert u_star < -0.2  # the default handedness swims toward -x for direction +1
@@ -39,25 +68,42 @@ def test_readme_python_example_runs():
 
 
 def test_readme_fmu_variable_table_is_the_generated_one():
-    import subprocess
-    import sys
-
-    r = subprocess.run([sys.executable, str(README.parent / "build_fmu.py"), "--variables"],
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--variables"],
                        capture_output=True, text=True, timeout=120, check=True)
     assert r.stdout.strip() in README.read_text()
 
 
-def test_readme_fmu_example_runs(tmp_path, monkeypatch):
-    import subprocess
-    import sys
-
-    subprocess.run([sys.executable, str(README.parent / "build_fmu.py"), "--out",
-                    str(tmp_path / "dist" / "ChiralSwimmer.fmu")], check=True,
-                   capture_output=True, timeout=300)
-    code = _blocks("python")[1]
-    assert "simulate_fmu" in code
-    monkeypatch.chdir(tmp_path)
-    ns = {}
-    exec(compile(code.replace("print(", "(lambda *a: None)("), "README", "exec"), ns)
+def test_readme_fmu_example_runs(tmp_path, monkeypatch, fmu):
+    ns = _run(_readme_block(FMU_EXAMPLE), "README", tmp_path, fmu, monkeypatch)
     speed = ns["res"]["period_speed"][-1]
     assert speed == pytest.approx(-7.9e-4, rel=0.02)
+
+
+def _other_blocks():
+    """Every Python block of the README and docs/*.md that no test above runs."""
+    cases = []
+    for path in PAGES:
+        for i, code in enumerate(_python_blocks(path)):
+            if path == README and (QUICK_START in code or FMU_EXAMPLE in code):
+                continue
+            cases.append(pytest.param(path, code, id=f"{path.relative_to(ROOT)}[{i}]"))
+    return cases
+
+
+def test_every_page_with_python_is_covered():
+    pages = {p.relative_to(ROOT).as_posix() for p in PAGES if _python_blocks(p)}
+    assert {"README.md", "docs/controller.md", "docs/sweep.md"} <= pages
+
+
+@pytest.mark.parametrize("path, code", _other_blocks())
+def test_docs_python_block_runs(path, code, tmp_path, monkeypatch, fmu):
+    _run(code, str(path.relative_to(ROOT)), tmp_path, fmu, monkeypatch)
+
+
+def test_docs_links_point_at_files():
+    """Relative links in the README and the docs lead to files of the repository."""
+    for path in PAGES:
+        for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", path.read_text()):
+            if "://" in target:
+                continue
+            assert (path.parent / target).exists(), f"{path.name}: {target}"
