@@ -3,7 +3,9 @@ fmpy (Python) and libcosim (C++, through libcosimpy). Coarse meshes keep it shor
 
 import ctypes
 import importlib.util
+import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -445,6 +447,73 @@ def test_build_help_is_complete():
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "--out" in r.stdout and "validate" in r.stdout
     assert shutil.which("python") or True
+
+
+# ------------------------------------------------------------------------ the bundle
+
+# the parts of the package that the FMU does not run (swimmer_fmu.fmu.BUNDLE_EXCLUDE)
+NOT_BUNDLED = ("__main__", "cli", "sweep", "paper", "fmu", "plotting", "protocol", "_progress")
+_STUDY_IMPORT = re.compile(r"^\s*(from|import)\s+(\.+|\w+\.)?(cli|sweep|paper|plotting|protocol"
+                           r"|_progress|fmu)\b|^\s*(from|import)\s+(argparse|matplotlib)\b",
+                           re.MULTILINE)
+
+
+def _bundle(unzipped):
+    [pkg] = [p for p in (Path(unzipped) / "resources").iterdir()
+             if p.is_dir() and p.name.startswith("chiral_swimmer_v")]
+    return pkg
+
+
+def test_the_fmu_bundles_no_command_line_sweep_or_paper_code(unzipped):
+    pkg = _bundle(unzipped)
+    top = {p.name[:-3] if p.name.endswith(".py") else p.name for p in pkg.iterdir()}
+    assert not top & set(NOT_BUNDLED), sorted(top)
+    assert {"solver", "params", "slave", "mesh"} <= top
+    assert not list(pkg.rglob("__pycache__")) and not list(pkg.rglob("*.py[co]"))
+    for f in pkg.rglob("*.py"):
+        m = _STUDY_IMPORT.search(f.read_text())
+        assert m is None, f"{f.relative_to(pkg)} imports {m.group(0).strip()!r}"
+
+
+_RUN_ALONE = r"""
+import json, sys
+import numpy as np
+from fmpy import simulate_fmu
+unzipped, bundle = sys.argv[1:]
+sig = np.array([(0.0, 0.1, 1), (0.01, 0.1, 1), (0.01, 0.05, -1), (0.02, 0.05, -1)],
+               dtype=[("time", float), ("field", float), ("direction", np.int32)])
+res = simulate_fmu(unzipped, start_values={"nx": 8, "ny": 1, "steps_per_period": 8},
+                   stop_time=0.02, step_size=0.0025, output_interval=0.0025, input=sig,
+                   output=["velocity.x", "theta_max"])
+mods = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
+        if n == bundle or n.startswith(bundle + ".")}
+print(json.dumps({"vx": res["velocity.x"].tolist(), "theta": res["theta_max"].tolist(),
+                  "modules": mods, "swimmer_fmu": [n for n in sys.modules
+                                                   if n.split(".")[0] == "swimmer_fmu"]}))
+"""
+
+
+def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
+    """The FMU runs in a fresh process (isolated mode, from an empty directory) with no
+    swimmer_fmu imported, from its bundled copy only; every bundled module is imported
+    by that run (nothing bundled goes unused: add the others to BUNDLE_EXCLUDE)."""
+    pkg = _bundle(unzipped)
+    r = subprocess.run([sys.executable, "-I", "-c", _RUN_ALONE, str(unzipped), pkg.name],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = json.loads(r.stdout.splitlines()[-1])
+    assert got["swimmer_fmu"] == []
+    vx = np.array(got["vx"])
+    assert np.all(np.isfinite(vx)) and np.all(np.isfinite(got["theta"]))
+    assert vx[4] < 0 < vx[5]                                    # the reversal acted
+    for name, file in got["modules"].items():
+        assert file and Path(file).is_relative_to(Path(unzipped) / "resources"), (name, file)
+    bundled = set()
+    for f in pkg.rglob("*.py"):
+        parts = f.relative_to(pkg).with_suffix("").parts
+        bundled.add(".".join((pkg.name,) + (parts[:-1] if parts[-1] == "__init__" else parts)))
+    unused = sorted(bundled - set(got["modules"]))
+    assert not unused, f"bundled but not imported by a run of the FMU: {unused}"
 
 
 # ------------------------------------------------------------------------ C host
