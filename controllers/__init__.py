@@ -9,7 +9,8 @@ Modules: :mod:`~controllers.scenario` (JSON scenarios, strict validation),
 :mod:`~controllers.identification` (low-order model from FMU step responses),
 :mod:`~controllers.design` (python-control gain design, margins, model plant),
 :mod:`~controllers.closed_loop` (the closed loop and its model prediction),
-:mod:`~controllers.plotting`, :mod:`~controllers.fmu` (build when stale) and
-:mod:`~controllers.demo` (``python -m controllers.demo``). User guide:
-``docs/controller.md``.
+:mod:`~controllers.plotting`, :mod:`~controllers.report` (what the demo prints and
+writes), :mod:`~controllers.fmu` (where the FMU is; built when missing or stale) and
+:mod:`~controllers.demo` (``python -m controllers.demo``: identify, steer, report).
+User guide: ``docs/controller.md``.
 """

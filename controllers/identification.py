@@ -195,6 +195,18 @@ def _mean_velocity(t, x, window):
     return float((x[-1] - x[k]) / (t[-1] - t[k]))
 
 
+def _twist(cosim, field_, twist_time, period, sample_step):
+    """Hold a still field for ``twist_time``, then by half periods until the twist has
+    settled (at most until ``5 * twist_time``)."""
+    if twist_time <= 0.0:
+        return
+    twist = []
+    _run(cosim, field_, 0, twist_time, sample_step, twist)
+    while (cosim.time < 5.0 * twist_time * (1 - 1e-9)
+           and not twist_settled([a for a, _ in twist], [b for _, b in twist], 0.5 * period)):
+        _run(cosim, field_, 0, 0.5 * period, sample_step, twist)
+
+
 def identify(cosim, *, field_min, field_max, levels, period, twist_time, sample_step,
              settle=1.0, measure=1.0, progress=None):
     """Run the identification experiments on a fresh FMU instance (module docstring).
@@ -230,13 +242,7 @@ def identify(cosim, *, field_min, field_max, levels, period, twist_time, sample_
     run_time = (settle + measure) * period
     n_exp = len(fields) + (2 if len(fields) > 1 else 1)
     done = 0
-    twist = []
-    if twist_time > 0.0:
-        _run(cosim, field_max, 0, twist_time, sample_step, twist)
-        while (cosim.time < 5.0 * twist_time * (1 - 1e-9)
-               and not twist_settled([a for a, _ in twist], [b for _, b in twist],
-                                     0.5 * period)):
-            _run(cosim, field_max, 0, 0.5 * period, sample_step, twist)
+    _twist(cosim, field_max, twist_time, period, sample_step)
     twisted = cosim.get_state()
     forward, starts, reversals = [], [], []
     after_forward = {}

@@ -3,11 +3,12 @@ velocity, direction and field magnitude against time."""
 
 from __future__ import annotations
 
+import math
 import os
 
-import math
-
 import numpy as np
+
+from ._files import atomic_path
 
 __all__ = ["plot_steering"]
 
@@ -63,13 +64,6 @@ def plot_steering(result, scenario, path, predictions=(), title=None):
     ax[3].set_xlabel("time (ms)")
     fig.suptitle(title or f"steering: {result.status}", fontsize=11)
     fig.tight_layout()
-    # atomic: a temporary file in the same directory, then a rename
-    path = os.fspath(path)
-    tmp = f"{path}.{os.getpid()}.tmp"
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format=os.path.splitext(path)[1].lstrip(".") or "png")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     plt.close(fig)

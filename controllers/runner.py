@@ -24,7 +24,6 @@ the fraction spent outside ``doStep`` (controller, recording, state saving, fmpy
 from __future__ import annotations
 
 import csv
-import os
 import shutil
 import tempfile
 import time as _time
@@ -35,6 +34,8 @@ from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from ._files import atomic_path
 
 __all__ = ["CoSimulation", "FMUStepError", "FMUInitError", "Trajectory", "RetryEvent",
            "OUTPUTS", "INPUTS"]
@@ -386,16 +387,10 @@ class Trajectory:
         return out
 
     def to_csv(self, path):
-        """Write the record as CSV with a ``name_unit`` header (atomically: a temporary
-        file in the same directory, then a rename)."""
-        tmp = f"{path}.{os.getpid()}.tmp"
-        try:
-            with open(tmp, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow([f"{n}_{u}" if u != "-" else n for n, u in self.COLUMNS])
-                for row in self._rows:
-                    w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        """Write the record as CSV with a ``name_unit`` header (atomically, see
+        :mod:`controllers._files`)."""
+        with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow([f"{n}_{u}" if u != "-" else n for n, u in self.COLUMNS])
+            for row in self._rows:
+                w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])

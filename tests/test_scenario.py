@@ -160,6 +160,48 @@ def test_ensure_fmu_builds_when_missing_or_stale(tmp_path):
         ensure_fmu(fmu, root)
 
 
+def test_outside_a_checkout_the_fmu_is_built_into_the_user_cache(tmp_path, monkeypatch):
+    """An installed package (no build_fmu.py beside it) keeps its FMU in
+    $XDG_CACHE_HOME/chiral-swimmer/<version>/ (~/.cache without it, or with a relative
+    one) and builds it with python -m swimmer_fmu.fmu build, run in that directory."""
+    from controllers.fmu import builder_command, default_fmu, in_checkout, package_version
+
+    installed = tmp_path / "site-packages"
+    (installed / "swimmer_fmu").mkdir(parents=True)
+    assert not in_checkout(installed)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    want = tmp_path / "cache" / "chiral-swimmer" / package_version() / "ChiralSwimmer.fmu"
+    assert default_fmu(installed) == want
+    argv, cwd, label = builder_command(want, installed)
+    assert argv[1:] == ["-m", "swimmer_fmu.fmu", "build", "--out", str(want)]
+    assert cwd == want.parent and label == "python -m swimmer_fmu.fmu build"
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/cache")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert default_fmu(installed) == (tmp_path / "home" / ".cache" / "chiral-swimmer"
+                                      / package_version() / "ChiralSwimmer.fmu")
+    # a checkout keeps dist/ and build_fmu.py
+    (installed / "build_fmu.py").write_text("")
+    assert default_fmu(installed) == installed / "dist" / "ChiralSwimmer.fmu"
+    assert builder_command(want, installed)[0][1] == str(installed / "build_fmu.py")
+
+
+def test_an_atomic_write_that_fails_leaves_the_previous_file(tmp_path):
+    from controllers._files import atomic_path
+
+    target = tmp_path / "trajectory.csv"
+    target.write_text("previous")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("the writer failed")
+    assert target.read_text() == "previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.csv"]
+    with atomic_path(target) as tmp:
+        tmp.write_text("new")
+    assert target.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.csv"]
+
+
 @pytest.mark.parametrize("make", [
     lambda tmp: "/proc/no-such-dir/results",      # cannot be created
     lambda tmp: str(_a_file(tmp)),                # exists and is a file
@@ -185,7 +227,7 @@ def _a_file(tmp):
 
 
 def test_demo_writes_its_files_atomically(tmp_path, monkeypatch):
-    from controllers.demo import atomic_write_text
+    from controllers._files import atomic_write_text
 
     target = tmp_path / "summary.json"
     target.write_text("previous")
