@@ -2,7 +2,8 @@
 :class:`~swimmer_fmu.solver.Swimmer` (FMI 2.0 co-simulation). No physics lives here.
 
 Variables (the table below and :data:`swimmer_fmu.params.VARIABLES` are the single
-source; ``build_fmu.py`` writes their units into ``modelDescription.xml``):
+source; the builder, :mod:`swimmer_fmu.fmu`, writes their units into
+``modelDescription.xml``):
 
 * inputs ``field`` (Real, T, >= 0) and ``direction`` (Integer, -1, 0, +1), held
   constant over a communication step (zero-order hold);
@@ -32,6 +33,9 @@ than OK from any call but ``fmi2DoStep`` (a ``False`` from :meth:`do_step` becom
 
 FMU state: the whole solver state (:class:`~swimmer_fmu.solver.SwimmerState`,
 copied), the inputs and the outputs; serialized exactly (binary64, no pickle).
+
+The solver is imported on first use, not with this module: the builder and
+pythonfmu import this module to read the variables, which needs only the tables.
 """
 
 from __future__ import annotations
@@ -212,6 +216,8 @@ class ChiralSwimmer(Fmi2Slave):
                 self._update_outputs()
             return False
 
+    # the state at the start of the current step; a class default so that do_step's
+    # handler can tell whether _do_step got as far as saving it
     _step_start = None
 
     def _do_step(self, current_time, step_size):
