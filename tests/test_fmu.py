@@ -495,8 +495,9 @@ print(json.dumps({"vx": res["velocity.x"].tolist(), "theta": res["theta_max"].to
 
 def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
     """The FMU runs in a fresh process (isolated mode, from an empty directory) with no
-    swimmer_fmu imported, from its bundled copy only; every bundled module is imported
-    by that run (nothing bundled goes unused: add the others to BUNDLE_EXCLUDE)."""
+    swimmer_fmu imported, from its bundled copy only; every top-level module and
+    subpackage of the bundle is imported by that run (the granularity of
+    swimmer_fmu.fmu.BUNDLE_EXCLUDE, where a part that goes unused belongs)."""
     pkg = _bundle(unzipped)
     r = subprocess.run([sys.executable, "-I", "-c", _RUN_ALONE, str(unzipped), pkg.name],
                        capture_output=True, text=True, timeout=300, cwd=tmp_path)
@@ -508,10 +509,9 @@ def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
     assert vx[4] < 0 < vx[5]                                    # the reversal acted
     for name, file in got["modules"].items():
         assert file and Path(file).is_relative_to(Path(unzipped) / "resources"), (name, file)
-    bundled = set()
-    for f in pkg.rglob("*.py"):
-        parts = f.relative_to(pkg).with_suffix("").parts
-        bundled.add(".".join((pkg.name,) + (parts[:-1] if parts[-1] == "__init__" else parts)))
+    bundled = {f"{pkg.name}.{p.name[:-3] if p.name.endswith('.py') else p.name}"
+               for p in pkg.iterdir() if p.suffix == ".py" or (p / "__init__.py").is_file()}
+    bundled = {n for n in bundled if not n.endswith(".__init__")}
     unused = sorted(bundled - set(got["modules"]))
     assert not unused, f"bundled but not imported by a run of the FMU: {unused}"
 
