@@ -40,7 +40,7 @@ def test_the_installed_wheel_runs_the_demo_from_an_empty_directory(tmp_path):
 
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path, env, 120)
-    python = venv / "bin" / "python"
+    python = venv / ("Scripts" if os.name == "nt" else "bin") / "python"
     purelib = _run([str(python), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                    tmp_path, env, 60).stdout.strip()
     purelib = Path(purelib)
