@@ -1,6 +1,5 @@
-"""Tests of the corotational DKT/Allman shell (swimmer_fmu.shell).
-
-Closed-form and published references from VALIDATION.md ("Shells"). Meshes are
+"""Tests of the corotational shell (swimmer_fmu.shell: DKT bending, OPT and Allman
+membranes) against closed-form and published references. Meshes are
 stated in each test; cantilevers are clamped at x = 0 (all six DOFs of the root
 nodes) and loaded at the free end x = L through trapezoidal (consistent) nodal
 weights across the width.

@@ -1,4 +1,4 @@
-"""Stokeslet single-layer solver against closed-form Stokes flows (VALIDATION.md).
+"""Stokeslet single-layer solver against closed-form Stokes flows.
 
 Reference values (mu viscosity, a radius, U speed, Omega rotation rate):
 
@@ -16,13 +16,15 @@ singular like d^-1/2 at the rim) to +0.50 % / +0.51 % / +1.47 % / +1.49 % at 469
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 import scipy.sparse as sp
 
-from swimmer_fmu import _stokes_quadrature as q
-from swimmer_fmu import stokes
 from swimmer_fmu.mesh import disk_mesh, film_mesh, sphere_mesh
-from swimmer_fmu.stokes import (StokesOperator, resistance_matrix, rigid_body_modes,
-                                single_layer_matrix, traction_force_matrix)
+from swimmer_fmu.stokes import (StokesOperator, drag_matrix_from, resistance_matrix,
+                                rigid_body_modes, single_layer_matrix, traction_force_matrix)
+from swimmer_fmu.stokes import quadrature as q
+from swimmer_fmu.stokes.forces import force_torque
+from swimmer_fmu.stokes.single_layer import unscaled_single_layer
 
 MU = 1.3e-3          # Pa s
 A = 2.0e-6           # m
@@ -265,13 +267,13 @@ def test_near_far_rule_selection_is_accurate(case):
         y = nodes[:, 1].copy()
         nodes[:, 1] = y * np.cos(th)
         nodes[:, 2] = y * np.sin(th) + 5e-6 * np.sin(th)
-    G = stokes._assemble(nodes, tri)
+    G = unscaled_single_layer(nodes, tri)
     Gref = _all_accurate(nodes, tri)
     assert np.abs(G - Gref).max() < 2e-3 * np.abs(Gref).max()    # measured <= 6.5e-4
     c = nodes.mean(axis=0)
     V = rigid_body_modes(nodes, c)
-    R = stokes._force_torque(nodes, tri, c, np.linalg.solve(G, V))
-    Rref = stokes._force_torque(nodes, tri, c, np.linalg.solve(Gref, V))
+    R = force_torque(nodes, tri, c, np.linalg.solve(G, V))
+    Rref = force_torque(nodes, tri, c, np.linalg.solve(Gref, V))
     scale = np.sqrt(np.outer(np.diag(Rref), np.diag(Rref)))
     assert np.abs((R - Rref) / scale).max() < 2e-4               # measured <= 6e-5
 
@@ -350,6 +352,29 @@ def test_operator_shapes_forces_and_drag_matrix():
     np.testing.assert_allclose(D @ V, op.forces(V), atol=1e-10 * np.abs(op.forces(V)).max())
 
 
+def test_drag_matrix_from_is_the_solvers_expression_and_the_operators():
+    """``drag_matrix_from(G, Mt)`` makes exactly the scipy calls of the coupled step
+    (``lu_factor(G, overwrite_a=True)``, ``lu_solve(lu, Mt, trans=1).T``): bit for
+    bit the same D, whether Mt is dense or sparse; ``StokesOperator.drag_matrix``
+    gives it too, and D is ``Mt G^-1``."""
+    m = sphere_mesh(1.0, 1)
+    G = single_layer_matrix(m.nodes, m.triangles, 2.0)
+    Mt = traction_force_matrix(m.nodes, m.triangles)
+    mt = Mt.toarray()
+    lu = sla.lu_factor(G.copy(), overwrite_a=True, check_finite=False)
+    want = sla.lu_solve(lu, mt, trans=1, check_finite=False).T
+    np.testing.assert_array_equal(drag_matrix_from(G.copy(), mt), want)
+    np.testing.assert_array_equal(drag_matrix_from(G.copy(), Mt), want)
+    np.testing.assert_array_equal(StokesOperator(m.nodes, m.triangles, 2.0).drag_matrix(),
+                                  want)
+    np.testing.assert_allclose(want, mt @ np.linalg.inv(G), rtol=0,
+                               atol=1e-12 * np.abs(want).max())
+    with pytest.raises(ValueError, match="square"):
+        drag_matrix_from(G[:, :-1], mt)
+    with pytest.raises(ValueError, match="shape of G"):
+        drag_matrix_from(G.copy(), mt[:-3, :-3])
+
+
 def test_traction_force_matrix_integrates_exactly():
     m = disk_mesh(1.0, 3)
     Mt = traction_force_matrix(m.nodes, m.triangles)
@@ -415,7 +440,7 @@ def test_compiled_semi_analytic_rule_equals_the_array_form():
     vertex, the one-sub-triangle path), x in the plane inside and outside the
     triangle, on an edge's line, off the plane above and below, far and near,
     and skewed (aspect ratio 50) triangles."""
-    from swimmer_fmu import _stokes_compiled as compiled
+    from swimmer_fmu.stokes import compiled
     if not compiled.AVAILABLE:
         pytest.skip("numba is not installed: the package uses the array form")
     rng = np.random.default_rng(7)

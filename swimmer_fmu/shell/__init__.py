@@ -27,16 +27,22 @@ Drilling
     OPT's drilling stiffness is its higher-order energy on the corner rotations
     relative to the element's constant-strain rotation, scaled by Felippa's
     optimal ``beta0 = (1 - 4 nu^2) / 2`` (>= 0.01): no zero-energy mode, no
-    penalty, exact in-plane bending of rectangular meshes, no locking (a 10 x 1
-    strip under an in-plane tip load is within 0.4 % of Timoshenko beam theory,
-    where Allman's element is 27 % too stiff). The optional extra penalty
-    ``alpha G h A (mean(rz) - omega)^2 / 2`` (``drilling=alpha``, omega the
-    element's in-plane rotation) defaults to 0 for OPT. Allman's element has a
-    zero-energy mode of equal vertex rotations and needs it: default
-    ``alpha = 1e-3`` (MacNeal-Harder, 24 x 4: deflections change by 0.05 % from
-    alpha = 1e-4 to 1e-3 and 0.4 % at alpha = 1). Both vanish for rigid motion
-    and constant strain (patch test), and a free film's tangent keeps exactly the
-    six rigid-body modes as null space.
+    penalty, exact in-plane bending of rectangular meshes and no locking (a strip
+    one element wide under an in-plane tip load follows Timoshenko beam theory,
+    ``tests/test_shell.py``; Allman's element is much too stiff there). The
+    optional extra penalty ``alpha G h A (mean(rz) - omega)^2 / 2``
+    (``drilling=alpha``, omega the element's in-plane rotation) defaults to 0 for
+    OPT. Allman's element has a zero-energy mode of equal vertex rotations and
+    needs it: the default ``alpha = 1e-3`` removes the mode while the
+    MacNeal-Harder deflections hardly depend on alpha (``docs/validation.md``).
+    Both vanish for rigid motion and constant strain (patch test), and a free
+    film's tangent keeps exactly the six rigid-body modes as null space.
+
+Modules: :mod:`.rotation` (SO(3) kernels), :mod:`.local` (linear element
+stiffness in the element frame), :mod:`.element` (corotational kernels),
+:mod:`.model` (:class:`ShellModel`, the assembler), :mod:`.static`
+(:func:`solve_static`). Of the package, this one imports only
+:mod:`swimmer_fmu.mesh` and the private vector helpers.
 
 Examples
 --------
@@ -54,12 +60,12 @@ Roll a clamped strip into a full circle with a dead end moment (Sze et al. 2004)
 >>> res = solve_static(m.nodes, m.triangles, E, 0.0, h, fixed, loads, n_steps=20)
 >>> bool(np.abs(res.positions[m.nodes[:, 0] == L][:, [0, 2]]).max() < 1e-3)
 True
-
-This module imports at most :mod:`swimmer_fmu.mesh` from the package.
 """
 
-from ._shell_model import DEFAULT_DRILLING, ShellModel, rotation_update, rotation_vector, skew
-from ._shell_static import ConvergenceError, IncrementRecord, StaticResult, solve_static
+from .._vec import skew
+from .model import DEFAULT_DRILLING, ShellModel
+from .rotation import rotation_update, rotation_vector
+from .static import ConvergenceError, IncrementRecord, StaticResult, solve_static
 
 __all__ = [
     "DEFAULT_DRILLING",

@@ -9,10 +9,11 @@ batch of (collocation point, triangle) pairs:
 
     I[p, a, j, k] = int_{T_p} K_jk(x_p - y) N_a(y) dS_y       (units: m)
 
-Four rules, chosen per pair by :func:`classify_pairs` from the ratio
+Three rules, chosen per pair by :func:`classify_pairs` from the ratio
 ``eta = |x - c_T| / R_T`` (c_T centroid, R_T largest centroid-vertex distance):
 
-``semi_analytic_pairs``  (singular and near-singular pairs, eta < ETA_NEAR)
+``semi_analytic_pairs``  (singular pairs, x a vertex of T, and near-singular pairs,
+eta < ETA_NEAR)
     The triangle is split into three signed sub-triangles ``(p, y_k, y_k+1)``
     about the projection ``p`` of ``x`` onto the triangle's plane, and each is
     mapped to the unit square by a Duffy transformation from ``p``
@@ -44,7 +45,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from . import _stokes_compiled as _compiled
+from .._vec import cross, dot_xyz
+from . import compiled as _compiled
 
 #: eta below which the semi-analytic rule is used (verified in tests/test_stokes.py).
 ETA_NEAR = 2.0
@@ -83,19 +85,9 @@ def collapsed_triangle_rule(n):
     return bary, weight
 
 
-def _cross(a, b):
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
-def _dot(a, b):
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
 def stokeslet_blocks(r):
     """Unscaled Stokeslet K(r), shape r.shape[:-1] + (3, 3); zero where r = 0."""
-    r2 = _dot(r, r)
+    r2 = dot_xyz(r, r)
     inv = np.zeros_like(r2)
     np.divide(1.0, np.sqrt(r2), out=inv, where=r2 > 0.0)
     K = r[..., :, None] * r[..., None, :] * (inv**3)[..., None, None]
@@ -108,9 +100,9 @@ def stokeslet_blocks(r):
 def semi_analytic_pairs(x, Y, n_angular=N_ANGULAR, vertex=None):
     """Integrals of K N_a over triangles, accurate for any x (also on the triangle).
 
-    Computed by the compiled form (``_stokes_compiled``, numba) when numba is
-    installed, else by :func:`semi_analytic_pairs_array`; the two agree to
-    round-off. Parameters and result as there.
+    Computed by the compiled form (:mod:`swimmer_fmu.stokes.compiled`, numba)
+    when numba is installed, else by :func:`semi_analytic_pairs_array`; the two
+    agree to round-off. Parameters and result as there.
     """
     if _compiled.AVAILABLE:
         g, gw = gauss_legendre01(n_angular)
@@ -140,83 +132,9 @@ def semi_analytic_pairs_array(x, Y, n_angular=N_ANGULAR, vertex=None):
         ``I[p, a, j, k]`` (m), see the module docstring.
     """
     P = x.shape[0]
-    e1 = Y[:, 1] - Y[:, 0]
-    e2 = Y[:, 2] - Y[:, 0]
-    nvec = _cross(e1, e2)
-    A2 = np.sqrt(_dot(nvec, nvec))                   # twice the area (P,)
-    n = nvec / A2[:, None]
-    zs = _dot(x - Y[:, 0], n)                        # signed height (P,)
-    p = x - zs[:, None] * n                          # projection onto the plane
-    scale = np.sqrt(A2)
-    zs = np.where(np.abs(zs) <= 1e-12 * scale, 0.0, zs)
-    if vertex is not None:
-        zs = np.zeros_like(zs)
-        p = x
-    z = np.abs(zs)
-    sgn = np.sign(zs)
-    # barycentric gradients and values at p
-    Yb = np.roll(Y, -1, axis=1)                      # Y_{a+1}
-    Yc = np.roll(Y, -2, axis=1)                      # Y_{a+2}
-    grad = _cross(n[:, None, :], Yc - Yb) / A2[:, None, None]     # (P, 3a, 3)
-    alpha = 1.0 + _dot(grad, p[:, None, :] - Y)                    # N_a(p)  (P, 3a)
-    # sub-triangles (p, Y_k, Y_k+1)
-    a_ = Y - p[:, None, :]                           # (P, 3k, 3)
-    f = Yb - Y                                        # edge vectors (P, 3k, 3)
-    if vertex is not None:                            # keep side k = vertex + 1 only
-        k = ((np.asarray(vertex) + 1) % 3)[:, None, None]
-        a_ = np.take_along_axis(a_, k, axis=1)
-        f = np.take_along_axis(f, k, axis=1)
-    J = _dot(_cross(a_, a_ + f), n[:, None, :])      # signed 2 x area (P, 3k)
-    aa = _dot(f, f)
-    sa = np.sqrt(aa)
-    wstar = -_dot(a_, f) / aa
-    h2 = _dot(a_, a_) - wstar**2 * aa
-    deg = np.abs(J) <= 1e-12 * A2[:, None]
-    hmin = np.sqrt(np.maximum(h2, 0.0))
-    hmin = np.where(deg | (hmin <= 1e-14 * sa), sa, hmin)
-    J = np.where(deg, 0.0, J)
-    wc = np.clip(wstar, 0.0, 1.0)
-    c = sa / hmin
-    s0 = np.arcsinh(c * (0.0 - wstar))
-    sc = np.arcsinh(c * (wc - wstar))
-    s1 = np.arcsinh(c * (1.0 - wstar))
-    g, gw = gauss_legendre01(n_angular)
-    # two pieces [s0, sc], [sc, s1]: (P, 3k, 2n)
-    lo = np.concatenate([np.repeat(s0[..., None], n_angular, -1),
-                         np.repeat(sc[..., None], n_angular, -1)], axis=-1)
-    hi = np.concatenate([np.repeat(sc[..., None], n_angular, -1),
-                         np.repeat(s1[..., None], n_angular, -1)], axis=-1)
-    gg = np.tile(g, 2)
-    gww = np.tile(gw, 2)
-    s = lo + (hi - lo) * gg
-    ws = (hi - lo) * gww
-    w = wstar[..., None] + np.sinh(s) / c[..., None]
-    wt = ws * np.cosh(s) / c[..., None] * J[..., None]          # (P, 3k, Q)
-    d = a_[:, :, None, :] + w[..., None] * f[:, :, None, :]      # (P, 3k, Q, 3)
-    D2 = _dot(d, d)
-    D2 = np.where(D2 > 0.0, D2, 1.0)  # only for zero-weight points
-    D = np.sqrt(D2)
-    # Radial moments over u in [0, 1], with q(u) = z^2 + u^2 D^2 = |r|^2:
-    #   I_m = int u^m q^-1/2 du,  K_m = int u^m q^-3/2 du,
-    # for the integrand  u (alpha + beta u) [I q^-1/2
-    #   + (z^2 n n^T - z u (n d^T + d n^T) + u^2 d d^T) q^-3/2]   (r = z n - u d),
-    # written in forms without cancellation for z << D (z = 0 on flat screens);
-    # s = sqrt(z^2 + D^2), L = z^2 I_0 = z^2 asinh(D / z) / D.
-    zz = z[:, None, None]
-    ss = np.sqrt(zz**2 + D2)
-    zpos = zz > 0.0
-    zsafe = np.where(zpos, zz, 1.0)
-    ash = np.where(zpos, np.arcsinh(D / zsafe), 0.0)
-    L = zz**2 * ash / D                    # z^2 I0
-    zI0 = zz * ash / D                     # z I0
-    I1 = 1.0 / (ss + zz)
-    I2 = (ss - L) / (2.0 * D2)
-    z2K1 = zz / (ss * (ss + zz))
-    z2K2 = (L - zz**2 / ss) / D2
-    zK2 = (zI0 - zz / ss) / D2
-    K3 = 1.0 / (ss * (ss + zz) ** 2)
-    zK3 = zz * K3
-    K4 = (ss + 2.0 * zz**2 / ss - 3.0 * L) / (2.0 * D2 * D2)
+    n, A2, z, sgn, p, grad, alpha, Yb = _plane_frame(x, Y, vertex)
+    d, wt = _angular_points(Y, Yb, p, n, A2, vertex, n_angular)
+    I1, I2, z2K1, z2K2, zK2, K3, zK3, K4 = _radial_moments(z, d)
     beta = np.matmul(d.reshape(P, -1, 3), grad.transpose(0, 2, 1)).reshape(
         d.shape[:3] + (3,))                                      # (P, 3k, Q, 3a)
     al = alpha[:, None, None, :]
@@ -241,13 +159,115 @@ def semi_analytic_pairs_array(x, Y, n_angular=N_ANGULAR, vertex=None):
     return out
 
 
+def _plane_frame(x, Y, vertex):
+    """Unit normals n (P, 3), twice the areas A2 (P,), heights z = |zs| and their
+    signs (P,), projections p (P, 3) of x onto the planes, barycentric gradients
+    (P, 3a, 3) and values N_a(p) (P, 3a), and the next vertices Y_{a+1} (P, 3, 3)."""
+    e1 = Y[:, 1] - Y[:, 0]
+    e2 = Y[:, 2] - Y[:, 0]
+    nvec = cross(e1, e2)
+    A2 = np.sqrt(dot_xyz(nvec, nvec))                # twice the area (P,)
+    n = nvec / A2[:, None]
+    zs = dot_xyz(x - Y[:, 0], n)                     # signed height (P,)
+    p = x - zs[:, None] * n                          # projection onto the plane
+    scale = np.sqrt(A2)
+    zs = np.where(np.abs(zs) <= 1e-12 * scale, 0.0, zs)
+    if vertex is not None:
+        zs = np.zeros_like(zs)
+        p = x
+    z = np.abs(zs)
+    sgn = np.sign(zs)
+    # barycentric gradients and values at p
+    Yb = np.roll(Y, -1, axis=1)                      # Y_{a+1}
+    Yc = np.roll(Y, -2, axis=1)                      # Y_{a+2}
+    grad = cross(n[:, None, :], Yc - Yb) / A2[:, None, None]      # (P, 3a, 3)
+    alpha = 1.0 + dot_xyz(grad, p[:, None, :] - Y)                 # N_a(p)  (P, 3a)
+    return n, A2, z, sgn, p, grad, alpha, Yb
+
+
+def _angular_points(Y, Yb, p, n, A2, vertex, n_angular):
+    """Directions d(w) (P, 3k, Q, 3) from p to the points of the sinh-mapped angular
+    rule on the sides of the sub-triangles (p, Y_k, Y_k+1), and their weights
+    (P, 3k, Q), the Duffy Jacobian included (zero on degenerate sub-triangles)."""
+    a_ = Y - p[:, None, :]                           # (P, 3k, 3)
+    f = Yb - Y                                        # edge vectors (P, 3k, 3)
+    if vertex is not None:                            # keep side k = vertex + 1 only
+        k = ((np.asarray(vertex) + 1) % 3)[:, None, None]
+        a_ = np.take_along_axis(a_, k, axis=1)
+        f = np.take_along_axis(f, k, axis=1)
+    J = dot_xyz(cross(a_, a_ + f), n[:, None, :])    # signed 2 x area (P, 3k)
+    aa = dot_xyz(f, f)
+    sa = np.sqrt(aa)
+    wstar = -dot_xyz(a_, f) / aa
+    h2 = dot_xyz(a_, a_) - wstar**2 * aa
+    deg = np.abs(J) <= 1e-12 * A2[:, None]
+    hmin = np.sqrt(np.maximum(h2, 0.0))
+    hmin = np.where(deg | (hmin <= 1e-14 * sa), sa, hmin)
+    J = np.where(deg, 0.0, J)
+    wc = np.clip(wstar, 0.0, 1.0)
+    c = sa / hmin
+    s0 = np.arcsinh(c * (0.0 - wstar))
+    sc = np.arcsinh(c * (wc - wstar))
+    s1 = np.arcsinh(c * (1.0 - wstar))
+    g, gw = gauss_legendre01(n_angular)
+    # two pieces [s0, sc], [sc, s1]: (P, 3k, 2n)
+    lo = np.concatenate([np.repeat(s0[..., None], n_angular, -1),
+                         np.repeat(sc[..., None], n_angular, -1)], axis=-1)
+    hi = np.concatenate([np.repeat(sc[..., None], n_angular, -1),
+                         np.repeat(s1[..., None], n_angular, -1)], axis=-1)
+    gg = np.tile(g, 2)
+    gww = np.tile(gw, 2)
+    s = lo + (hi - lo) * gg
+    ws = (hi - lo) * gww
+    w = wstar[..., None] + np.sinh(s) / c[..., None]
+    wt = ws * np.cosh(s) / c[..., None] * J[..., None]          # (P, 3k, Q)
+    d = a_[:, :, None, :] + w[..., None] * f[:, :, None, :]      # (P, 3k, Q, 3)
+    return d, wt
+
+
+def _radial_moments(z, d):
+    """The radial integrals over u in [0, 1] at heights z (P,) and directions d
+    (P, 3k, Q, 3): I1, I2, z^2 K1, z^2 K2, z K2, K3, z K3, K4, each (P, 3k, Q).
+
+    With q(u) = z^2 + u^2 D^2 = |r|^2 (D = |d|), I_m = int u^m q^-1/2 du and
+    K_m = int u^m q^-3/2 du, for the integrand u (alpha + beta u) [I q^-1/2
+    + (z^2 n n^T - z u (n d^T + d n^T) + u^2 d d^T) q^-3/2]   (r = z n - u d),
+    written in forms without cancellation for z << D (z = 0 on flat screens);
+    s = sqrt(z^2 + D^2), L = z^2 I_0 = z^2 asinh(D / z) / D.
+    """
+    D2 = dot_xyz(d, d)
+    D2 = np.where(D2 > 0.0, D2, 1.0)  # only for zero-weight points
+    D = np.sqrt(D2)
+    zz = z[:, None, None]
+    ss = np.sqrt(zz**2 + D2)
+    zpos = zz > 0.0
+    zsafe = np.where(zpos, zz, 1.0)
+    ash = np.where(zpos, np.arcsinh(D / zsafe), 0.0)
+    L = zz**2 * ash / D                    # z^2 I0
+    zI0 = zz * ash / D                     # z I0
+    I1 = 1.0 / (ss + zz)
+    I2 = (ss - L) / (2.0 * D2)
+    z2K1 = zz / (ss * (ss + zz))
+    z2K2 = (L - zz**2 / ss) / D2
+    zK2 = (zI0 - zz / ss) / D2
+    K3 = 1.0 / (ss * (ss + zz) ** 2)
+    zK3 = zz * K3
+    K4 = (ss + 2.0 * zz**2 / ss - 3.0 * L) / (2.0 * D2 * D2)
+    return I1, I2, z2K1, z2K2, zK2, K3, zK3, K4
+
+
+def _areas(Y):
+    """Areas (P,) of triangles Y (P, 3, 3), m^2."""
+    return 0.5 * np.linalg.norm(cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]), axis=-1)
+
+
 def gauss_pairs(x, Y, n=N_NEAR):
     """Integrals of K N_a by the collapsed n x n Gauss rule (x away from T).
 
     Same parameters and return value as :func:`semi_analytic_pairs`.
     """
     bary, wq = collapsed_triangle_rule(n)
-    area = 0.5 * np.linalg.norm(_cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]), axis=-1)
+    area = _areas(Y)
     yq = np.matmul(bary, Y)                                     # (P, Q, 3)
     K = stokeslet_blocks(x[:, None, :] - yq)                    # (P, Q, 3, 3)
     W = area[:, None, None] * (wq[:, None] * bary)[None]        # (P, Q, 3a)
@@ -288,7 +308,7 @@ def midpoint_pairs(x, Y):
 
     Used to remove the far approximation from pairs handled by another rule.
     """
-    area = 0.5 * np.linalg.norm(_cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0]), axis=-1)
+    area = _areas(Y)
     m = 0.5 * (Y + np.roll(Y, -1, axis=1))                       # side k midpoints
     K = stokeslet_blocks(x[:, None, :] - m)                      # (P, 3k, 3, 3)
     # node a touches sides a (a, a+1) and a-1 (a-1, a)

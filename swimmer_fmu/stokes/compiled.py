@@ -1,15 +1,16 @@
 """Compiled (numba) form of the semi-analytic single-layer rule (private).
 
 :func:`semi_analytic_pairs` here computes exactly what
-``_stokes_quadrature.semi_analytic_pairs`` computes (same formulas, same
-quadrature points, the same cancellation-free forms of the radial moments), one
-pair at a time in compiled loops instead of as whole-batch array expressions:
-the batch form allocates some fifty temporaries of (pairs x 3 x 12 x 3) values,
-and the near-singular pairs are most of the time of a single-layer assembly.
-The two agree to round-off (``tests/test_stokes.py``).
+:func:`swimmer_fmu.stokes.quadrature.semi_analytic_pairs_array` computes (same
+formulas, same quadrature points, the same cancellation-free forms of the radial
+moments), one pair at a time in compiled loops instead of as whole-batch array
+expressions: the batch form allocates some fifty temporaries of (pairs x 3 x 12 x
+3) values, and the near-singular pairs take most of the time of a single-layer
+assembly (the gain is measured in ``docs/performance.md``). The two agree to
+round-off (``tests/test_stokes.py``).
 
 ``AVAILABLE`` is False when numba is not installed; the package then uses the
-array form (same results, slower). Compiled code is cached next to this file
+array form (the same integrals to round-off, slower). Compiled code is cached next to this file
 (``cache=True``) where that directory is writable, so a process after the first
 does not compile again.
 """
@@ -29,6 +30,9 @@ _COMPILED = []          # the compiled kernel, once made (a cache of code, not o
 
 
 def _kernel(x, Y, g, gw, vertex, out):
+    # One loop nest on purpose: numba keeps the per-pair scalars in registers, and
+    # the steps follow those of the array form (plane frame, angular points, radial
+    # moments, accumulation) in the same order so that the two can be read side by side.
     P = x.shape[0]
     nq = g.shape[0]
     grad = np.empty((3, 3))

@@ -1,4 +1,4 @@
-"""Corotational (EICR) kernels of the flat shell triangle (private; see :mod:`swimmer_fmu.shell`).
+"""Corotational (EICR) kernels of the flat shell triangle: frames, forces, energy.
 
 Free functions over batches of elements, leading axes first, complex-safe so
 that the internal force can be differentiated exactly by the complex step.
@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._shell_rotation import _cross, _dot, jl_inverse_transpose_apply, log_so3_small
+from .._vec import cross, norm
+from .rotation import jl_inverse_transpose_apply, log_so3_small
 
 __all__ = ["element_frame", "corotational_forces", "strain_energy"]
 
@@ -23,10 +24,10 @@ def element_frame(x):
     """
     d12 = x[..., 1, :] - x[..., 0, :]
     d13 = x[..., 2, :] - x[..., 0, :]
-    e1 = d12 / np.sqrt(_dot(d12, d12))[..., None]
-    n = _cross(d12, d13)
-    e3 = n / np.sqrt(_dot(n, n))[..., None]
-    e2 = _cross(e3, e1)
+    e1 = d12 / norm(d12)[..., None]
+    n = cross(d12, d13)
+    e3 = n / norm(n)[..., None]
+    e2 = cross(e3, e1)
     return np.stack([e1, e2, e3], axis=-1)
 
 
@@ -46,7 +47,7 @@ def corotational_forces(x, Q, X0, K):
         Reference node coordinates relative to the element centroid, in the
         reference element frame, m (z components zero).
     K : ndarray, shape (E, 18, 18)
-        Local linear stiffness (:func:`local_stiffness`).
+        Local linear stiffness (:func:`swimmer_fmu.shell.local.local_stiffness`).
 
     Returns
     -------
@@ -82,7 +83,7 @@ def corotational_forces(x, Q, X0, K):
     m_s = jl_inverse_transpose_apply(psi, m_l)                # Jl^-T m (local)
     N = n_l @ RrT                                            # rows: Rr n_a
     M = m_s @ RrT
-    W = -np.sum(_cross(r, N) + M, axis=-2)                   # (E,P,3) global
+    W = -np.sum(cross(r, N) + M, axis=-2)                   # (E,P,3) global
     Wl = (W[..., None, :] @ Rr)[..., 0, :]                   # Rr^T W
     # frame spin in local axes: dw = [dw/dy, -dw/dx, e2.(dx2 - dx1)/l12]
     xs, ys = xl[..., 0], xl[..., 1]

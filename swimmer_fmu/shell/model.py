@@ -1,6 +1,6 @@
-"""The shell assembler :class:`ShellModel` and rotation helpers.
+"""The shell assembler :class:`ShellModel`: internal force and tangent of a mesh.
 
-Private: the public names are re-exported by :mod:`swimmer_fmu.shell`.
+The public names are re-exported by :mod:`swimmer_fmu.shell`.
 """
 
 from __future__ import annotations
@@ -11,49 +11,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import _shell_element as _el
-from ._shell_local import local_stiffness
-from ._shell_rotation import expm_so3, log_so3, skew
-from .mesh import validate_surface
+from .._vec import skew
+from ..mesh import validate_surface
+from . import element as _el
+from .local import local_stiffness
 
-__all__ = ["DEFAULT_DRILLING", "ShellModel", "rotation_update", "rotation_vector", "skew"]
+__all__ = ["DEFAULT_DRILLING", "ShellModel"]
 
 DEFAULT_DRILLING = {"opt": 0.0, "allman": 1e-3}
 _CHUNK = 256          # elements per complex-step batch (bounds the complex-step work arrays)
-
-
-def rotation_update(R, dtheta):
-    """Multiplicative update of rotation matrices by spatial spins.
-
-    Parameters
-    ----------
-    R : array_like, shape (N, 3, 3)
-        Rotation matrices.
-    dtheta : array_like, shape (N, 3)
-        Spatial rotation increments (rad), global axes; any magnitude.
-
-    Returns
-    -------
-    ndarray, shape (N, 3, 3)
-        ``expm(skew(dtheta)) @ R`` (Rodrigues formula, exact for any angle).
-    """
-    R = np.asarray(R, float)
-    dtheta = np.asarray(dtheta, float)
-    if R.shape[-2:] != (3, 3) or dtheta.shape != R.shape[:-1]:
-        raise ValueError(f"R must have shape (N, 3, 3) and dtheta (N, 3), got {R.shape} "
-                         f"and {dtheta.shape}")
-    return expm_so3(dtheta) @ R
-
-
-def rotation_vector(R):
-    """Rotation vectors (N, 3), rad, of rotation matrices R (N, 3, 3): the log map.
-
-    The angle is returned in [0, pi]; ``rotation_update(I, rotation_vector(R)) == R``.
-    """
-    R = np.asarray(R, float)
-    if R.shape[-2:] != (3, 3):
-        raise ValueError(f"R must have shape (..., 3, 3), got {R.shape}")
-    return log_so3(R)
 
 
 def _positive(name, value, what="a positive finite number"):
@@ -84,7 +50,7 @@ class ShellModel:
     drilling : float or None
         Extra drilling penalty factor alpha (dimensionless, >= 0; > 0 for
         Allman); None takes ``DEFAULT_DRILLING[membrane]`` (0 for OPT, 1e-3 for
-        Allman). See the module notes.
+        Allman). See the notes of :mod:`swimmer_fmu.shell`.
     membrane : {'opt', 'allman'}
         Membrane triangle: Felippa's optimal ANDES element (default) or Allman's.
 
@@ -224,12 +190,21 @@ class ShellModel:
             spatial spins dtheta (rad), ``R_new = expm(skew(dtheta)) @ R``. Not
             symmetric in general. None if ``tangent=False``.
         """
-        f, K, _ = self._assemble(positions, rotations, tangent)
+        f, K, _ = self.assemble(positions, rotations, tangent)
         return f, K
 
-    def _assemble(self, positions, rotations, tangent):
-        """``(f_int, K or None, |f|)``; |f| assembles the element force magnitudes
-        (the scale of the round-off in f_int)."""
+    def assemble(self, positions, rotations, tangent=True):
+        """:meth:`forces` and the assembled magnitudes of the element forces.
+
+        Returns
+        -------
+        f_int, K
+            As :meth:`forces` (K None if ``tangent=False``).
+        f_abs : ndarray, shape (6N,)
+            ``sum_e |f_e|`` at each DOF, N and N m: the scale of the round-off in
+            ``f_int``, where element forces cancel at the nodes (Newton's
+            convergence floors use it).
+        """
         x, R = self._check_state(positions, rotations)
         if tangent:
             fe, Ke = self._element_tangent(x, R)
@@ -244,6 +219,8 @@ class ShellModel:
         K = sp.csr_matrix((data, self._indices, self._indptr),
                           shape=(self.n_dofs, self.n_dofs))
         return f, K, fabs
+
+    _assemble = assemble      # the name the coupled solver calls
 
     def solve_linear(self, fixed, loads):
         """Geometrically linear solution ``K0 d = f`` about the reference state.

@@ -1,7 +1,5 @@
-"""Static equilibrium under dead loads: :func:`solve_static`.
-
-Private: the public names are re-exported by :mod:`swimmer_fmu.shell`.
-"""
+"""Static equilibrium under dead loads, Newton with load incrementation:
+:func:`solve_static` (re-exported by :mod:`swimmer_fmu.shell`)."""
 
 from __future__ import annotations
 
@@ -12,8 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from ._shell_model import (ShellModel, _check_fixed_loads, _check_supports, _positive,
-                           rotation_update, rotation_vector)
+from .model import ShellModel, _check_fixed_loads, _check_supports, _positive
+from .rotation import rotation_update, rotation_vector
 
 __all__ = ["IncrementRecord", "StaticResult", "ConvergenceError", "solve_static"]
 
@@ -135,14 +133,11 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
     model = ShellModel(nodes, triangles, E, nu, h, drilling=drilling, membrane=membrane)
     fixed, loads = _check_fixed_loads(model, fixed, loads)
     N = model.n_nodes
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+    _check_count("n_steps", n_steps, 1)
     tol = _positive("tol", tol)
     increment_tol = _positive("increment_tol", increment_tol)
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if isinstance(max_cuts, bool) or not isinstance(max_cuts, (int, np.integer)) or max_cuts < 0:
-        raise ValueError(f"max_cuts must be an integer >= 0, got {max_cuts!r}")
+    _check_count("max_iter", max_iter, 1)
+    _check_count("max_cuts", max_cuts, 0)
     _check_supports(model, fixed)
 
     free = np.flatnonzero(~fixed.ravel())
@@ -150,7 +145,6 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
     Lc = model.length_scale
     # residual weights: moments divided by the length scale so both parts are forces
     wres = np.tile(np.r_[1.0, 1.0, 1.0, 1.0 / Lc, 1.0 / Lc, 1.0 / Lc], N)[free]
-    eps = np.finfo(float).eps
     x = model.nodes.copy()
     R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
     lam = 0.0
@@ -169,49 +163,8 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
         k = round(target / nominal)
         if abs(target - k * nominal) < 1e-9 * nominal:
             target = min(1.0, k * nominal)       # keep nominal load levels exact
-        xt, Rt = x.copy(), R.copy()
-        fref = np.linalg.norm(target * F[free] * wres)
-        norms = []
-        incs = []
-        ok = False
-        dn = total = np.inf
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", spla.MatrixRankWarning)
-            for it in range(max_iter + 1):
-                fint, K, fabs = model._assemble(xt, Rt, True)
-                r = (target * F - fint)[free]
-                rn = float(np.linalg.norm(r * wres))
-                norms.append(rn)
-                Kff = K[free][:, free]
-                # round-off level of the residual: coordinates carry eps |x| errors
-                # through the stiffness, and element forces cancel at the nodes
-                q = np.hstack([np.abs(xt) + Lc, np.ones((N, 3))]).ravel()[free]
-                noise = abs(Kff) @ q + 100.0 * fabs[free]
-                floor = 10.0 * eps * float(np.linalg.norm(noise * wres))
-                dfloor = 100.0 * eps * math.sqrt(free.size) * (1.0 + np.abs(xt).max() / Lc)
-                if not np.isfinite(rn) or rn > 1e8 * max(fref, floor, 1e-300):
-                    break
-                if rn <= max(tol * fref, floor) and (
-                        rn == 0.0 or dn <= max(increment_tol * total, dfloor)):
-                    ok = True
-                    break
-                if it == max_iter:
-                    break
-                try:
-                    d = spla.spsolve(Kff.tocsc(), r)
-                except (spla.MatrixRankWarning, RuntimeError):
-                    break
-                if not np.isfinite(d).all():
-                    break
-                full = np.zeros(6 * N)
-                full[free] = d
-                full = full.reshape(N, 6)
-                xt = xt + full[:, :3]
-                Rt = rotation_update(Rt, full[:, 3:])
-                dn = float(np.sqrt(np.sum(full[:, :3] ** 2) / Lc**2 + np.sum(full[:, 3:] ** 2)))
-                incs.append(dn)
-                spin = rotation_vector(Rt @ np.swapaxes(R, 1, 2))
-                total = float(np.sqrt(np.sum((xt - x) ** 2) / Lc**2 + np.sum(spin ** 2)))
+        ok, xt, Rt, norms, incs = _newton_increment(
+            model, x, R, target * F, free, wres, tol, increment_tol, max_iter)
         if ok:
             x, R, lam = xt, Rt, target
             history.append(IncrementRecord(lam, x.copy(), R.copy(), norms, incs))
@@ -226,3 +179,59 @@ def solve_static(nodes, triangles, E, nu, h, fixed, loads, n_steps=20, *,
                     f"{[float(f'{v:.3g}') for v in norms[-4:]]})", state(lam))
             dlam = 0.5 * dlam
     return state(lam)
+
+
+def _check_count(name, value, low):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _newton_increment(model, x, R, f_ext, free, wres, tol, increment_tol, max_iter):
+    """Newton iterations from the converged state (x, R) to equilibrium under the
+    loads ``f_ext`` (6N,). Returns ``(converged, positions, rotations,
+    residual_norms, increment_norms)``; the last state is the last iterate."""
+    N = model.n_nodes
+    Lc = model.length_scale
+    eps = np.finfo(float).eps
+    xt, Rt = x.copy(), R.copy()
+    fref = np.linalg.norm(f_ext[free] * wres)
+    norms = []
+    incs = []
+    dn = total = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", spla.MatrixRankWarning)
+        for it in range(max_iter + 1):
+            fint, K, fabs = model.assemble(xt, Rt, True)
+            r = (f_ext - fint)[free]
+            rn = float(np.linalg.norm(r * wres))
+            norms.append(rn)
+            Kff = K[free][:, free]
+            # round-off level of the residual: coordinates carry eps |x| errors
+            # through the stiffness, and element forces cancel at the nodes
+            q = np.hstack([np.abs(xt) + Lc, np.ones((N, 3))]).ravel()[free]
+            noise = abs(Kff) @ q + 100.0 * fabs[free]
+            floor = 10.0 * eps * float(np.linalg.norm(noise * wres))
+            dfloor = 100.0 * eps * math.sqrt(free.size) * (1.0 + np.abs(xt).max() / Lc)
+            if not np.isfinite(rn) or rn > 1e8 * max(fref, floor, 1e-300):
+                break
+            if rn <= max(tol * fref, floor) and (
+                    rn == 0.0 or dn <= max(increment_tol * total, dfloor)):
+                return True, xt, Rt, norms, incs
+            if it == max_iter:
+                break
+            try:
+                d = spla.spsolve(Kff.tocsc(), r)
+            except (spla.MatrixRankWarning, RuntimeError):
+                break
+            if not np.isfinite(d).all():
+                break
+            full = np.zeros(6 * N)
+            full[free] = d
+            full = full.reshape(N, 6)
+            xt = xt + full[:, :3]
+            Rt = rotation_update(Rt, full[:, 3:])
+            dn = float(np.sqrt(np.sum(full[:, :3] ** 2) / Lc**2 + np.sum(full[:, 3:] ** 2)))
+            incs.append(dn)
+            spin = rotation_vector(Rt @ np.swapaxes(R, 1, 2))
+            total = float(np.sqrt(np.sum((xt - x) ** 2) / Lc**2 + np.sum(spin ** 2)))
+    return False, xt, Rt, norms, incs

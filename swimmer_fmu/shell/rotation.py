@@ -1,4 +1,5 @@
-"""Rotation kernels of the shell (private; see :mod:`swimmer_fmu.shell`).
+"""Nodal rotations of the shell: multiplicative updates and the SO(3) kernels
+under them (exponential, logarithm, inverse left Jacobian).
 
 Batched over leading axes and complex-safe (for complex-step differentiation):
 no ``abs``, no ``conj``, norms written as ``sqrt(sum(x * x))``, branches chosen
@@ -9,28 +10,44 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["skew", "expm_so3", "log_so3", "log_so3_small", "jl_inverse",
-           "jl_inverse_transpose_apply"]
+from .._vec import cross, dot, skew
+
+__all__ = ["rotation_update", "rotation_vector", "expm_so3", "log_so3", "log_so3_small",
+           "jl_inverse", "jl_inverse_transpose_apply"]
 
 
-def skew(v):
-    """Skew matrices (..., 3, 3) of vectors v (..., 3): ``skew(a) @ b = a x b``."""
-    v = np.asarray(v)
-    z = np.zeros_like(v[..., 0])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+def rotation_update(R, dtheta):
+    """Multiplicative update of rotation matrices by spatial spins.
+
+    Parameters
+    ----------
+    R : array_like, shape (N, 3, 3)
+        Rotation matrices.
+    dtheta : array_like, shape (N, 3)
+        Spatial rotation increments (rad), global axes; any magnitude.
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        ``expm(skew(dtheta)) @ R`` (Rodrigues formula, exact for any angle).
+    """
+    R = np.asarray(R, float)
+    dtheta = np.asarray(dtheta, float)
+    if R.shape[-2:] != (3, 3) or dtheta.shape != R.shape[:-1]:
+        raise ValueError(f"R must have shape (N, 3, 3) and dtheta (N, 3), got {R.shape} "
+                         f"and {dtheta.shape}")
+    return expm_so3(dtheta) @ R
 
 
-def _cross(a, b):
-    """Cross product of (..., 3) arrays (complex-safe, broadcasting)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+def rotation_vector(R):
+    """Rotation vectors (N, 3), rad, of rotation matrices R (N, 3, 3): the log map.
 
-
-def _dot(a, b):
-    return np.sum(a * b, axis=-1)
+    The angle is returned in [0, pi]; ``rotation_update(I, rotation_vector(R)) == R``.
+    """
+    R = np.asarray(R, float)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"R must have shape (..., 3, 3), got {R.shape}")
+    return log_so3(R)
 
 
 def expm_so3(v):
@@ -40,7 +57,7 @@ def expm_so3(v):
     functions of ``a2 = sum(v * v)`` (series below 1e-4 rad^2).
     """
     v = np.asarray(v)
-    a2 = _dot(v, v)
+    a2 = dot(v, v)
     small = np.abs(np.real(a2)) < 1e-4
     a2s = np.where(small, 1.0, a2)
     a = np.sqrt(a2s)
@@ -67,7 +84,7 @@ def log_so3_small(R):
                         R[..., 0, 2] - R[..., 2, 0],
                         R[..., 1, 0] - R[..., 0, 1]], -1)
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
-    s2 = _dot(s, s)   # sin^2(angle)
+    s2 = dot(s, s)   # sin^2(angle)
     small = (np.abs(np.real(s2)) < 1e-4) & (np.real(c) > 0)
     s2s = np.where(small, 1.0, s2)
     t = np.sqrt(s2s)  # sin(angle)
@@ -89,7 +106,7 @@ def log_so3(R):
                         R[..., 0, 2] - R[..., 2, 0],
                         R[..., 1, 0] - R[..., 0, 1]], -1)
     c = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
-    sn = np.sqrt(_dot(s, s))
+    sn = np.sqrt(dot(s, s))
     ang = np.arctan2(sn, c)
     out = log_so3_small(R)
     # near pi: axis from the symmetric part, sign from the axial part
@@ -101,7 +118,7 @@ def log_so3(R):
         k = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
         n = np.take_along_axis(B, k[:, None, None], axis=-1)[..., 0]
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-        sgn = np.sign(_dot(n, s[near]))
+        sgn = np.sign(dot(n, s[near]))
         sgn[sgn == 0] = 1.0
         out[near] = (sgn * ang[near])[..., None] * n
     return out
@@ -109,7 +126,7 @@ def log_so3(R):
 
 def _jl_inverse_eta(psi):
     """``eta = (1 - (a/2) cot(a/2)) / a^2`` at ``a = |psi|`` (..., 1), series for small a."""
-    a2 = _dot(psi, psi)
+    a2 = dot(psi, psi)
     small = np.abs(np.real(a2)) < 1e-2
     a2s = np.where(small, 1.0, a2)
     a = np.sqrt(a2s)
@@ -137,5 +154,5 @@ def jl_inverse_transpose_apply(psi, m):
     ``Jl^-T = I + skew(psi) / 2 + eta skew(psi)^2``.
     """
     eta = _jl_inverse_eta(psi)[..., None]
-    pm = _cross(psi, m)
-    return m + 0.5 * pm + eta * _cross(psi, pm)
+    pm = cross(psi, m)
+    return m + 0.5 * pm + eta * cross(psi, pm)

@@ -1,4 +1,4 @@
-"""Linear flat-triangle stiffness in the element frame (private; see :mod:`swimmer_fmu.shell`).
+"""Linear flat-triangle stiffness in the element frame: DKT bending, Allman and OPT membranes.
 
 DKT plate bending (Batoz, Bathe & Ho 1980), Allman's (1984) membrane with vertex
 rotations and Felippa's optimal ANDES membrane (OPT, 2003). Batched over
