@@ -551,6 +551,46 @@ def test_skew():
     assert np.allclose(skew(a) @ b, np.cross(a, b))
 
 
+def test_vector_helpers_match_numpy():
+    """The shared helpers of swimmer_fmu._vec: batched, broadcasting, and equal to
+    numpy's cross, dot and norm (to round-off: they are other expressions)."""
+    from swimmer_fmu import _vec
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(4, 7, 3)), rng.normal(size=(7, 3))
+    np.testing.assert_allclose(_vec.cross(a, b), np.cross(a, b), rtol=1e-14, atol=1e-15)
+    want = np.einsum("...i,...i->...", a, b)
+    np.testing.assert_allclose(_vec.dot(a, b), want, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(_vec.dot_xyz(a, b), want, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(_vec.norm(a), np.linalg.norm(a, axis=-1), rtol=1e-14)
+    S = _vec.skew(a)
+    assert S.shape == (4, 7, 3, 3)
+    np.testing.assert_allclose(S @ b[..., None], np.cross(a, b)[..., None], rtol=1e-14,
+                               atol=1e-15)
+    # complex-safe: the complex step of |v| is the directional derivative
+    v, d = rng.normal(size=3), rng.normal(size=3)
+    assert _vec.norm(v + 1e-20j * d).imag / 1e-20 == pytest.approx(v @ d / np.linalg.norm(v))
+
+
+def test_assemble_returns_the_forces_and_their_magnitudes():
+    """ShellModel.assemble: f_int and K as ShellModel.forces, and the assembled
+    element force magnitudes, which bound |f_int| DOF by DOF."""
+    m = film_mesh(1.0, 0.2, 6, 2)
+    model = ShellModel(m.nodes, m.triangles, 1e6, 0.3, 0.01)
+    rng = np.random.default_rng(2)
+    x = m.nodes + 1e-3 * rng.normal(size=m.nodes.shape)
+    R = rotation_update(np.broadcast_to(np.eye(3), (model.n_nodes, 3, 3)),
+                        0.1 * rng.normal(size=(model.n_nodes, 3)))
+    f, K, f_abs = model.assemble(x, R)
+    f2, K2 = model.forces(x, R)
+    np.testing.assert_array_equal(f, f2)
+    assert abs(K - K2).max() == 0.0
+    assert f_abs.shape == f.shape and np.all(f_abs >= np.abs(f)) and f_abs.max() > 0.0
+    f3, K3, f_abs3 = model.assemble(x, R, tangent=False)
+    assert K3 is None
+    np.testing.assert_allclose(f3, f, rtol=1e-12, atol=1e-12 * np.abs(f).max())
+    np.testing.assert_allclose(f_abs3, f_abs, rtol=1e-12)
+
+
 def test_module_docstring_example():
     import doctest
 

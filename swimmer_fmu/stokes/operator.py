@@ -42,8 +42,8 @@ def drag_matrix_from(G, mt):
     G = np.asarray(G)
     if G.ndim != 2 or G.shape[0] != G.shape[1]:
         raise ValueError(f"G must be a square matrix (3N, 3N), got shape {G.shape}")
-    if mt.shape != G.shape:
-        raise ValueError(f"mt must have the shape of G {G.shape}, got {mt.shape}")
+    if np.shape(mt) != G.shape:
+        raise ValueError(f"mt must have the shape of G {G.shape}, got {np.shape(mt)}")
     return _drag_from_lu(sla.lu_factor(G, overwrite_a=True, check_finite=False), mt)
 
 
