@@ -199,6 +199,15 @@ def opt_membrane_stiffness(xy, D, beta0, alpha_b=1.5):
     zero higher-order energy: the patch test holds, the rank is 6, no
     zero-energy drilling mode remains.
     """
+    sides = _side_differences(xy)
+    Kb = _opt_basic_stiffness(sides, D, alpha_b)
+    Kh = _opt_higher_order_stiffness(sides, D, beta0)
+    return Kb + Kh
+
+
+def _side_differences(xy):
+    """Coordinate differences ``x_ij = x_i - x_j`` (E,) of the element's nodes and
+    its area, as ``(x12, x21, x13, x31, x23, x32, y12, y21, y13, y31, y23, y32, area)``."""
     x, y = xy[..., 0], xy[..., 1]
     x12, x21 = x[:, 0] - x[:, 1], x[:, 1] - x[:, 0]
     x13, x31 = x[:, 0] - x[:, 2], x[:, 2] - x[:, 0]
@@ -207,10 +216,15 @@ def opt_membrane_stiffness(xy, D, beta0, alpha_b=1.5):
     y13, y31 = y[:, 0] - y[:, 2], y[:, 2] - y[:, 0]
     y23, y32 = y[:, 1] - y[:, 2], y[:, 2] - y[:, 1]
     area = 0.5 * (y21 * x13 - x21 * y13)
-    E = xy.shape[0]
-    z = np.zeros(E)
+    return x12, x21, x13, x31, x23, x32, y12, y21, y13, y31, y23, y32, area
+
+
+def _opt_basic_stiffness(sides, D, alpha_b):
+    """OPT's basic stiffness K_b (E, 9, 9): a constant stress lumped to the nodes."""
+    x12, x21, x13, x31, x23, x32, y12, y21, y13, y31, y23, y32, area = sides
+    z = np.zeros(area.shape[0])
     a6 = alpha_b / 6.0
-    # basic stiffness: lumping matrix (rows: u, v, rz of the nodes; cols: sxx, syy, sxy)
+    # lumping matrix (rows: u, v, rz of the nodes; cols: sxx, syy, sxy)
     Lm = np.stack([
         np.stack([y23, z, x32], -1),
         np.stack([z, x32, y23], -1),
@@ -225,7 +239,14 @@ def opt_membrane_stiffness(xy, D, beta0, alpha_b=1.5):
         np.stack([a6 * y12 * (y32 - y13), a6 * x21 * (x23 - x31),
                   2 * a6 * (x23 * y32 - x31 * y13)], -1),
     ], 1)                                                    # (E, 9, 3)
-    Kb = np.einsum("eik,kl,ejl->eij", Lm, D, Lm) / (4.0 * area)[:, None, None]
+    return np.einsum("eik,kl,ejl->eij", Lm, D, Lm) / (4.0 * area)[:, None, None]
+
+
+def _opt_higher_order_stiffness(sides, D, beta0):
+    """OPT's higher-order stiffness K_h (E, 9, 9) on the deviatoric corner rotations."""
+    x12, x21, x13, x31, x23, x32, y12, y21, y13, y31, y23, y32, area = sides
+    E = area.shape[0]
+    z = np.zeros(E)
     # deviatoric corner rotations: rz_i - omega_0 (3 x 9)
     T = np.zeros((E, 3, 9))
     cols_u = np.stack([x32, y32, z, x13, y13, z, x21, y21, z], -1) / (4.0 * area)[:, None]
@@ -254,8 +275,7 @@ def opt_membrane_stiffness(xy, D, beta0, alpha_b=1.5):
         Qm = 0.5 * (Q[qa] + Q[qb])
         Kt += np.einsum("eki,ekl,elj->eij", Qm, Dn, Qm)
     Kt *= (0.75 * beta0 * area)[:, None, None]
-    Kh = np.einsum("eki,ekl,elj->eij", T, Kt, T)
-    return Kb + Kh
+    return np.einsum("eki,ekl,elj->eij", T, Kt, T)
 
 
 def local_stiffness(xy, E_mod, nu, h, drilling, membrane="opt"):
