@@ -12,12 +12,16 @@ smallest mesh, all measured in one run. Not a test.
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
 
 import numpy as np
 
-from swimmer_fmu.mesh import film_mesh
-from swimmer_fmu.shell import ShellModel, rotation_update
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from swimmer_fmu.mesh import film_mesh  # noqa: E402
+from swimmer_fmu.shell import ShellModel, rotation_update  # noqa: E402
 
 
 def _best_time(fun, repeat):
