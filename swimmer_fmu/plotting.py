@@ -12,6 +12,8 @@ import os
 
 import numpy as np
 
+from ._files import atomic_save
+
 __all__ = ["plot_run", "supported_formats"]
 
 
@@ -57,22 +59,32 @@ def plot_run(path, *, t, centroid, period_speeds, speed_scale, twist_x, twist_th
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
 
     t = np.asarray(t, float)
     c = np.asarray(centroid, float).reshape(-1, 3)
     speeds = np.asarray(period_speeds, float).ravel()
     X = np.asarray(positions, float)
-    um, ms = 1e6, 1e3
 
     fig = Figure(figsize=(11.0, 8.5), layout="constrained")
     FigureCanvasAgg(fig)
     if title:
         fig.suptitle(title)
+    _trajectory(fig.add_subplot(2, 2, 1), t, c, rotation_start)
+    _period_speeds(fig.add_subplot(2, 2, 2), speeds, speed_scale)
+    _twist(fig.add_subplot(2, 2, 3), twist_x, twist_theta)
+    _shape(fig.add_subplot(2, 2, 4, projection="3d"), X, triangles)
+    path = os.fspath(path)
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or None
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=120, format=fmt))
 
-    # (a) trajectory
-    ax = fig.add_subplot(2, 2, 1)
+
+_UM, _MS = 1e6, 1e3
+
+
+def _trajectory(ax, t, c, rotation_start):
+    """(a) centroid x against time, the y-z path of the centroid in an inset."""
+    um, ms = _UM, _MS
     ax.plot(t * ms, (c[:, 0] - c[0, 0]) * um, color="C0")
     if rotation_start > 0:
         ax.axvline(rotation_start * ms, color="0.6", ls="--", lw=1)
@@ -93,8 +105,10 @@ def plot_run(path, *, t, centroid, period_speeds, speed_scale, twist_x, twist_th
     ins.tick_params(labelsize=6)
     ins.set_aspect("equal", adjustable="datalim")
 
-    # (b) speed per period
-    ax = fig.add_subplot(2, 2, 2)
+
+def _period_speeds(ax, speeds, speed_scale):
+    """(b) mean x-speed per field period, m/s, and U* on a right axis."""
+    um = _UM
     ax.set_title("(b) mean x-speed per field period")
     if speeds.size:
         k = np.arange(1, speeds.size + 1)
@@ -112,17 +126,22 @@ def plot_run(path, *, t, centroid, period_speeds, speed_scale, twist_x, twist_th
     ax.set_ylabel("U (um/s)")
     ax.grid(alpha=0.3, axis="y")
 
-    # (c) twist profile
-    ax = fig.add_subplot(2, 2, 3)
-    ax.plot(np.asarray(twist_x) * um, np.degrees(twist_theta), "o-", ms=3, color="C3")
+
+def _twist(ax, twist_x, twist_theta):
+    """(c) the twist profile at the end of the run, degrees."""
+    ax.plot(np.asarray(twist_x) * _UM, np.degrees(twist_theta), "o-", ms=3, color="C3")
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xlabel("x (um)")
     ax.set_ylabel("twist theta(x) = psi(x) - psi(L) (deg)")
     ax.set_title("(c) final twist profile")
     ax.grid(alpha=0.3)
 
-    # (d) 3-D view of the film
-    ax = fig.add_subplot(2, 2, 4, projection="3d")
+
+def _shape(ax, X, triangles):
+    """(d) a 3-D view of the film at the end of the run, the cross-section not squashed."""
+    from matplotlib.ticker import MaxNLocator
+
+    um = _UM
     ax.plot_trisurf(X[:, 0] * um, X[:, 1] * um, X[:, 2] * um, triangles=np.asarray(triangles),
                     cmap="viridis", edgecolor="k", linewidth=0.2, alpha=0.9)
     span = np.ptp(X, axis=0) * um
@@ -138,15 +157,3 @@ def plot_run(path, *, t, centroid, period_speeds, speed_scale, twist_x, twist_th
     ax.set_ylabel("y (um)")
     ax.set_zlabel("z (um)")
     ax.set_title("(d) final shape")
-
-    # atomic: write a temporary file in the same directory, then rename it
-    path = os.fspath(path)
-    fmt = os.path.splitext(path)[1].lstrip(".").lower() or None
-    tmp = f"{path}.{os.getpid()}.tmp"
-    try:
-        fig.savefig(tmp, dpi=120, format=fmt)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path

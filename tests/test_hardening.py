@@ -265,12 +265,11 @@ def test_numpy_numbers_are_numbers():
 
 # --------------------------------------------------------------------- progress
 
-def test_eta_is_not_thrown_off_by_a_slow_first_step(monkeypatch):
+def test_eta_is_not_thrown_off_by_a_slow_first_step():
     import io
 
     clock = [1000.0]
-    monkeypatch.setattr(cli.time, "perf_counter", lambda: clock[0])
-    bar = cli.Progress(100, stream=io.StringIO())
+    bar = cli.Progress(100, stream=io.StringIO(), clock=lambda: clock[0])
     clock[0] += 60.0               # a cold start: the first step takes a minute
     bar.update(1, 0.0)
     for k in range(2, 12):

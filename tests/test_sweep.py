@@ -19,6 +19,7 @@ import pytest
 from swimmer_fmu import SwimmerParameters, __version__
 from swimmer_fmu import sweep as sw
 from swimmer_fmu.cli import main
+from swimmer_fmu.sweep.store import drive
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -426,7 +427,7 @@ def test_worker_crash_retries_once_then_records_the_point(tmp_path):
     backend = Backend()
     summary = sw.SweepSummary(sweep, str(tmp_path), [None] * len(sweep))
     status = sw.SweepStatus(total=len(sweep))
-    sw._drive(backend, list(sweep.points), summary, status, lambda last=None: None)
+    drive(backend, list(sweep.points), summary, status, lambda last=None: None)
     assert backend.restarts == 2
     assert [r["status"] for r in summary.records] == ["ok", "failed", "ok", "ok"]
     assert summary.records[1]["error"]["type"] == "WorkerDied"
