@@ -439,6 +439,27 @@ def test_solver_warnings_are_counted_not_repeated(tmp_path, capsys, fake, monkey
     assert "warning (16x) RuntimeWarning" in err
 
 
+@pytest.mark.parametrize("twist, ramp", [(2.0, 0), (0.5, 0), (1.5, 4), (0.7, 3), (0.0, 0)])
+def test_the_protocol_counts_its_still_steps(twist, ramp):
+    """run_protocol drives the swimmer's public API only (here the fake's): the still
+    stage takes the steps Protocol.static_steps counts for the progress bar, the
+    rotating stage its whole periods, each stage announced once."""
+    from swimmer_fmu.protocol import Protocol, Stage, run_protocol
+
+    p = SwimmerParameters(design="unidirectional", nx=6, ny=1, steps_per_period=8)
+    protocol = Protocol(twist_periods=twist, ramp=ramp, cycles=2)
+    stages, steps, periods = [], [], []
+    run = run_protocol(FakeSwimmer(p), protocol, on_stage=stages.append,
+                       on_step=lambda s, stage: steps.append(stage),
+                       on_period=lambda s: periods.append(s.time))
+    assert stages == ([Stage.TWIST] if twist else []) + [Stage.ROTATE]
+    assert steps.count(Stage.TWIST) == protocol.static_steps(8)
+    assert steps.count(Stage.ROTATE) == 2 * 8 and len(periods) == 2
+    assert run.period_speeds == pytest.approx([FakeSwimmer.U_FAKE] * 2, rel=1e-9)
+    assert run.shape_changes == pytest.approx([0.0, 0.0], abs=1e-12)    # a rigid motion
+    assert run.periodic is None
+
+
 def test_progress_bar_on_a_terminal():
     class TTY(io.StringIO):
         def isatty(self):

@@ -110,6 +110,35 @@ def test_plot_is_written_atomically(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["run.png"]
 
 
+def test_the_shared_writers_are_atomic_and_give_the_usual_mode(tmp_path):
+    """The one text writer and the one file-name writer (figures) of swimmer_fmu._files:
+    a failure keeps the previous file and leaves no temporary; a new file gets the
+    mode the umask gives, not the temporary file's private 0600."""
+    from swimmer_fmu._files import atomic_save, atomic_write_bytes, atomic_write_text
+
+    out = tmp_path / "r.txt"
+    out.write_text("previous\n")
+    with pytest.raises(TypeError):
+        atomic_write_text(out, b"not text")
+
+    def half(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        atomic_save(out, half)
+    assert out.read_text() == "previous\n" and os.listdir(tmp_path) == ["r.txt"]
+    atomic_write_text(out, "new\r\n")
+    assert out.read_bytes() == b"new\r\n"                 # no newline translation
+    atomic_write_bytes(tmp_path / "b.bin", b"\x00\x01")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "b.bin").stat().st_mode & 0o777 == 0o666 & ~umask
+    assert sorted(os.listdir(tmp_path)) == ["b.bin", "r.txt"]
+
+
 # ------------------------------------ 2. finite inputs whose derived numbers overflow
 
 @pytest.mark.parametrize("option, value", [

@@ -138,9 +138,9 @@ def test_key_changes_with_parameters_protocol_and_version():
 
 
 def test_periodic_tol_is_part_of_the_protocol_and_the_key():
-    """Without periodic_tol the protocol (and so every existing key) is unchanged; with
-    it the protocol carries the tolerance and the cap (default 20), and the key differs
-    for every change of either."""
+    """Without periodic_tol the protocol holds only the four plain keys, so their key
+    does not depend on the option; with it the protocol carries the tolerance and the
+    cap (default 20), and the key differs for every change of either."""
     plain, tol, tight, capped = sw.load_spec({"base": TINY, "points": [
         {}, {"periodic_tol": 1e-3}, {"periodic_tol": 1e-4},
         {"periodic_tol": 1e-3, "max_cycles": 5}]}).points
@@ -151,6 +151,79 @@ def test_periodic_tol_is_part_of_the_protocol_and_the_key():
     assert len({plain.key, tol.key, tight.key, capped.key}) == 4
     assert plain.key == sw.point_key(plain.parameters, {"twist_periods": 0.0, "ramp": 0,
                                                         "cycles": 3, "direction": 1})
+
+
+def test_protocol_keys_are_the_protocols_fields():
+    """The spec's protocol keys are those of the one run protocol, and every resolved
+    point's protocol builds it."""
+    import dataclasses
+
+    from swimmer_fmu.protocol import Protocol
+
+    assert sw.PROTOCOL_KEYS == tuple(f.name for f in dataclasses.fields(Protocol))
+    for pt in sw.load_spec(SPEC).points:
+        assert dataclasses.asdict(Protocol(**pt.protocol)) == {
+            "periodic_tol": None, "max_cycles": None, **pt.protocol}
+
+
+def test_nominal_period_is_the_swimmers():
+    """The protocol counts in the swimmer's own nominal step and period, to the last
+    bit, for a rotating and for a still field (where the step comes from the
+    fluid-elastic time), so that a stage of whole periods is a whole number of steps."""
+    from swimmer_fmu import Swimmer
+    from swimmer_fmu.protocol import nominal_period, nominal_step
+
+    for kw in ({}, {"frequency": 0.0}, {"frequency": 37.0, "steps_per_period": 7},
+               {"frequency": 0.0, "steps_per_period": 16, "viscosity": 2e-3}):
+        p = SwimmerParameters(nx=4, ny=1, **kw)
+        sim = Swimmer(p)
+        assert nominal_step(p) == sim.dt
+        assert nominal_period(p) == sim.period
+
+
+def test_run_point_is_the_protocol_run():
+    """A point's record is run_protocol on a new swimmer, bit for bit: the same period
+    speeds, shape changes and periodicity (the command line runs the same function)."""
+    from swimmer_fmu import Swimmer
+    from swimmer_fmu.protocol import Protocol, run_protocol
+
+    pt = sw.load_spec({"base": dict(TINY, nx=6, ny=1), "points": [
+        {"cycles": 1, "periodic_tol": 0.5, "max_cycles": 3}]}).points[0]
+    rec = sw.run_point(pt.payload())
+    assert rec["status"] == "ok", rec["error"]
+    run = run_protocol(Swimmer(pt.parameters), Protocol(**pt.protocol))
+    assert rec["result"]["period_speeds_m_s"] == run.period_speeds
+    assert rec["result"]["period_shape_changes"] == run.shape_changes
+    assert rec["result"]["periodic"] == run.periodic
+    assert rec["result"]["swimming_speed_m_s"] == run.last.swimming_speed
+    assert len(run.period_speeds) >= 2                  # periodicity needs two periods
+    assert len(rec["result"]["period_axis_tilt_deg"]) == len(run.period_speeds)
+
+
+def test_sweep_progress_on_a_terminal():
+    import io
+
+    from swimmer_fmu.sweep import SweepProgress
+
+    class TTY(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = TTY()
+    bar = SweepProgress(stream=s)
+    st = sw.SweepStatus(total=2)
+    bar(st)
+    st.done, st.failed = 1, 1
+    st.last = {"status": "failed", "index": 0, "where": "points[0]",
+               "error": {"type": "X", "message": "m"}}
+    bar(st)
+    st.done, st.eta, st.last = 2, 0.0, {"status": "ok"}
+    bar(st)
+    text = s.getvalue()
+    assert "\r\033[Kpoint 0 (points[0]) failed: X: m\n" in text      # the bar cleared first
+    last = text.split("\r")[-1]
+    assert last.startswith("[" + "#" * 24 + "] 2/2 points done") and last.endswith("\n")
+    assert "1 failed" in last and "ETA 0:00:00" in last
 
 
 def test_cli_bad_protocol_option_exits_2_naming_the_key(tmp_path, capsys):
