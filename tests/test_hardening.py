@@ -110,6 +110,35 @@ def test_plot_is_written_atomically(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["run.png"]
 
 
+def test_the_shared_writers_are_atomic_and_give_the_usual_mode(tmp_path):
+    """The one text writer and the one file-name writer (figures) of swimmer_fmu._files:
+    a failure keeps the previous file and leaves no temporary; a new file gets the
+    mode the umask gives, not the temporary file's private 0600."""
+    from swimmer_fmu._files import atomic_save, atomic_write_bytes, atomic_write_text
+
+    out = tmp_path / "r.txt"
+    out.write_text("previous\n")
+    with pytest.raises(TypeError):
+        atomic_write_text(out, b"not text")
+
+    def half(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        atomic_save(out, half)
+    assert out.read_text() == "previous\n" and os.listdir(tmp_path) == ["r.txt"]
+    atomic_write_text(out, "new\r\n")
+    assert out.read_bytes() == b"new\r\n"                 # no newline translation
+    atomic_write_bytes(tmp_path / "b.bin", b"\x00\x01")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "b.bin").stat().st_mode & 0o777 == 0o666 & ~umask
+    assert sorted(os.listdir(tmp_path)) == ["b.bin", "r.txt"]
+
+
 # ------------------------------------ 2. finite inputs whose derived numbers overflow
 
 @pytest.mark.parametrize("option, value", [
@@ -265,12 +294,11 @@ def test_numpy_numbers_are_numbers():
 
 # --------------------------------------------------------------------- progress
 
-def test_eta_is_not_thrown_off_by_a_slow_first_step(monkeypatch):
+def test_eta_is_not_thrown_off_by_a_slow_first_step():
     import io
 
     clock = [1000.0]
-    monkeypatch.setattr(cli.time, "perf_counter", lambda: clock[0])
-    bar = cli.Progress(100, stream=io.StringIO())
+    bar = cli.Progress(100, stream=io.StringIO(), clock=lambda: clock[0])
     clock[0] += 60.0               # a cold start: the first step takes a minute
     bar.update(1, 0.0)
     for k in range(2, 12):
