@@ -57,6 +57,7 @@ import sys
 from dataclasses import dataclass, field as dc_field
 
 from . import sweep as _sweep
+from .strip import strip_torsion_rate, strip_twist, wagner_stiffening
 
 __all__ = ["FIGURES", "figure_data", "make_figure", "main", "strip_twist", "strip_torsion_rate"]
 
@@ -376,79 +377,7 @@ def _figmesh(quick):
 
 
 # ------------------------------------------------------------------ fig. 6a onset
-# Closed-form static twist of the bidirectional film (docs/paper.md, fig. 6a onset).
-
-def strip_torsion_rate(torque, *, width_thickness=10.0, poisson_ratio=0.3, wagner=True,
-                       saint_venant=False):
-    """Twist rate ``tau W`` of a thin strip (width W, thickness h) carrying the torque T.
-
-    ``torque`` is T / (G h^3) (array or scalar, >= 0). Saint-Venant torsion
-    ``T = G J tau`` with ``J = W h^3 / 3`` (the Kirchhoff-plate value, which the shell
-    model represents; times ``1 - 0.630 h / W``, the 3-D correction of the thick
-    edges, with ``saint_venant``), plus, with ``wagner``, the torsion-extension
-    (Wagner, trapeze) stiffening of a strip free to shorten, ``E W^5 h tau^3 / 360``.
-    With t = tau W this is ``T / (G h^3) = (c / 3) t + 2 (1 + nu) (W / h)^2 t^3 / 360``.
-    """
-    import numpy as np
-
-    T = np.asarray(torque, float)
-    if np.any(~np.isfinite(T)) or np.any(T < 0):
-        raise ValueError(f"torque must be finite and >= 0, got {torque!r}")
-    r = float(width_thickness)
-    a = (1.0 - 0.630 / r if saint_venant else 1.0) / 3.0
-    b = 2.0 * (1.0 + poisson_ratio) * r**2 / 360.0 if wagner else 0.0
-    t = T / a                               # the linear solution, an upper bound
-    if b:
-        for _ in range(100):                # Newton from above: monotone on a convex cubic
-            t = t - (a * t + b * t**3 - T) / (a + 3.0 * b * t**2)
-    return t
-
-
-def strip_twist(magnetic_number, magnetic_fraction=0.05, *, aspect=5.0, width_thickness=10.0,
-                poisson_ratio=0.3, wagner=True, saint_venant=False, n=400):
-    """Static twist of the bidirectional film in a field at right angles to both ends.
-
-    Each magnetic end (length L0, magnetized +-y, volume V = W h L0) carries the couple
-    ``T = M B V sin(angle to the field)``; in the symmetric equilibrium the ends'
-    moments stand at +-Theta / 2 from the field's normal, so ``T = M B V cos(Theta / 2)``
-    with ``M B V = Mn G h^3 / 12`` (definition of Mn). The film between the ends
-    (length L - 2 L0) carries T uniformly; inside an end the couple falls linearly to
-    zero at the free edge. The twist rate follows :func:`strip_torsion_rate`.
-
-    Returns a dict: ``theta_moments`` (rad, the twist between the ends' net moments,
-    averaged over each end: what the couples see), ``theta_ends`` (rad, between the two
-    free edges: comparable to theta_max), ``torque`` (T / (G h^3)) and ``rate``
-    (tau W between the ends).
-    """
-    import numpy as np
-
-    mn = float(magnetic_number)
-    if not (math.isfinite(mn) and mn >= 0):
-        raise ValueError(f"magnetic_number must be finite and >= 0, got {magnetic_number!r}")
-    if not 0 < magnetic_fraction < 0.5:
-        raise ValueError(f"magnetic_fraction must be in (0, 0.5), got {magnetic_fraction!r}")
-    L, L0 = float(aspect), float(aspect) * magnetic_fraction      # in units of W
-    u = (np.arange(n) + 0.5) / n
-    kw = dict(width_thickness=width_thickness, poisson_ratio=poisson_ratio, wagner=wagner,
-              saint_venant=saint_venant)
-
-    def twists(T):
-        mid = float(strip_torsion_rate(T, **kw)) * (L - 2 * L0)
-        inner = strip_torsion_rate(T * u, **kw)
-        return mid + 2 * L0 * float(np.mean(u * inner)), mid + 2 * L0 * float(np.mean(inner))
-
-    lo, hi = 0.0, math.pi
-    for _ in range(60):                     # Theta - twist(T(Theta)) rises with Theta
-        th = 0.5 * (lo + hi)
-        if twists(mn / 12.0 * math.cos(th / 2))[0] > th:
-            lo = th
-        else:
-            hi = th
-    th = 0.5 * (lo + hi)
-    T = mn / 12.0 * math.cos(th / 2)
-    return {"theta_moments": th, "theta_ends": twists(T)[1], "torque": T,
-            "rate": float(strip_torsion_rate(T, **kw))}
-
+# Record extractors for the static stage, beside the closed forms of swimmer_fmu.strip.
 
 def _moment_twist(r):
     """Static twist between the ends' net moments (rad) of a bidirectional record."""
@@ -482,8 +411,7 @@ def _stiffening(r):
 def _wagner_stiffening(r):
     """The Wagner formula's T / (G J tau) at the run's static twist rate and W / h."""
     p = r["parameters"]
-    wh = p["width"] / p["thickness"]
-    return 1.0 + (1.0 + p["poisson_ratio"]) * wh**2 * _static_rate(r)**2 / 60.0
+    return wagner_stiffening(_static_rate(r), p["width"] / p["thickness"], p["poisson_ratio"])
 
 
 ONSET_MS = (1, 3, 10, 30, 100, 300, 1000)

@@ -208,6 +208,23 @@ def test_strip_twist_closed_form():
         paper.strip_twist(10, 0.5)
 
 
+def test_wagner_stiffening_is_the_cubic_over_its_linear_term():
+    """T / (G J tau) of the stiffened strip at its own rate, J = W h^3 / 3; the paper
+    package re-exports the closed forms of swimmer_fmu.strip."""
+    from swimmer_fmu import strip
+
+    assert paper.strip_twist is strip.strip_twist
+    assert paper.strip_torsion_rate is strip.strip_torsion_rate
+    for wh, nu in ((10.0, 0.3), (25.0, 0.45)):
+        for torque in (0.01, 1.0, 30.0):
+            t = float(strip.strip_torsion_rate(torque, width_thickness=wh, poisson_ratio=nu))
+            assert strip.wagner_stiffening(t, wh, nu) == pytest.approx(torque / (t / 3),
+                                                                       rel=1e-12)
+    assert strip.wagner_stiffening(0.0) == 1.0
+    np.testing.assert_allclose(strip.wagner_stiffening(np.array([0.0, 0.5]), 10.0, 0.3),
+                               [1.0, 1.0 + 1.3 * 100 * 0.25 / 60], rtol=1e-15)
+
+
 @pytest.fixture(scope="module")
 def onset(out):
     data, _, _ = paper.make_figure("onset", quick=True, out=out)
