@@ -56,8 +56,8 @@ import os
 import sys
 from dataclasses import dataclass, field as dc_field
 
-from . import sweep as _sweep
-from .strip import strip_torsion_rate, strip_twist, wagner_stiffening
+from .. import sweep as _sweep
+from ..strip import strip_torsion_rate, strip_twist, wagner_stiffening
 
 __all__ = ["FIGURES", "figure_data", "make_figure", "main", "strip_twist", "strip_torsion_rate"]
 
@@ -332,7 +332,7 @@ def _fig7(quick):
 def _fig10(quick):
     import numpy as np
 
-    from .rft import speed_ratio_curve
+    from ..rft import speed_ratio_curve
 
     ns = np.linspace(0.0, 4.0, 17 if quick else 81)
     series = [Series(f"theta_max = {deg:g} deg",
@@ -426,7 +426,7 @@ def _figonset(quick):
     """Static twist against Mn on three meshes, with closed-form strip torsion."""
     import numpy as np
 
-    from .params import SwimmerParameters
+    from ..params import SwimmerParameters
 
     meshes = ((QUICK_MESH, {**QUICK_MESH, "ny": 4}) if quick else
               (FULL_MESH, {**FULL_MESH, "ny": 8}, FINE_MESH))
@@ -723,6 +723,3 @@ def main(argv=None):
             status = 1
     return status
 
-
-if __name__ == "__main__":
-    sys.exit(main())
