@@ -1,7 +1,7 @@
-"""``python -m swimmer_fmu.paper``."""
+"""``python -m swimmer_fmu.paper``: see :func:`swimmer_fmu.paper.cli.main`."""
 
 import sys
 
-from .figures import main
+from .cli import main
 
 sys.exit(main())
