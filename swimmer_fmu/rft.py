@@ -1,7 +1,7 @@
 r"""Resistive-force-theory (RFT) estimates of the swimming speed of a twisted ribbon.
 
-The model (after appendix C of the paper, re-derived here in our own notation,
-since only its result, eq. 3.1 / C3, is quoted in the project notes): a ribbon of
+The model (after appendix C of the paper, re-derived here in our own notation;
+its first-order result is eq. 3.1 / C3): a ribbon of
 width ``W`` and length ``L`` whose cross-section at station ``x`` is turned by the
 angle ``psi(x)`` about the x-axis rotates rigidly about x at the rate ``omega``
 (rad/s, right-handed about +x) and translates along x at the speed ``U``. The
@@ -80,6 +80,9 @@ Relation to the solver's twist measure ``theta_s(x) = psi(x) - psi(L)``
 (README, twist profile): ``theta_max`` here equals ``psi(L) - psi(0) = -theta_s(0)``.
 
 All inputs broadcast against each other (NumPy rules); scalars give floats.
+
+The other closed form the runs are held against, the static torsion of the film
+between its magnetic ends, is solid mechanics and lives in :mod:`swimmer_fmu.strip`.
 """
 
 from __future__ import annotations

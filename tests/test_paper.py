@@ -1,10 +1,12 @@
-"""Quick versions of the paper's figures 3b and 6a reproduce its trends.
+"""Quick versions of the paper's figures 3b, 6a and onset reproduce its trends.
 
 Quick = cosine 10 x 2 mesh, 16 steps per period (``swimmer_fmu.paper``); the
 figures run through the sweep engine on the local process pool, about half a
 minute each on two idle cores. The statements tested are the paper's (project
 notes, qualitative); where our result disagrees the test is an expected
-failure that states the measured figures.
+failure that states the measured figures. Also tested: the closed-form strip
+torsion (``swimmer_fmu.strip``, re-exported by the paper package), figure 10 (RFT,
+runs nothing), the command's usage errors and the files a figure writes.
 """
 
 import csv
@@ -327,3 +329,24 @@ def test_fig10_from_rft_runs_nothing(tmp_path):
     assert ratio[0] == 0.0 and ratio[np.isclose(ns, 1.0)][0] == pytest.approx(1.0)
     assert ns[np.argmax(ratio)] == pytest.approx(1.0, abs=0.5)
     assert math.isfinite(ratio.sum())
+
+
+def test_figure_csv_is_replaced_whole(tmp_path):
+    """The CSV is written beside its place and renamed over it, never rewritten in
+    place: a reader that opened the previous file keeps reading it whole, the new file
+    is complete, and no temporary file stays."""
+    import os
+
+    _, _, csv_path = paper.make_figure("10", quick=True, out=tmp_path)
+    with open(csv_path) as reader:
+        _, _, again = paper.make_figure("10", quick=True, out=tmp_path)
+        assert again == csv_path
+        assert os.fstat(reader.fileno()).st_ino != os.stat(csv_path).st_ino
+        old = reader.read()
+    with open(csv_path) as fh:
+        written = fh.read()
+    assert old == written                          # the same figure, both complete
+    assert written.startswith("panel,series,x_label,x,y_label,y,key,periodic,")
+    assert written.count("\n") == 52
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10_quick.csv",
+                                                          "fig10_quick.png"]

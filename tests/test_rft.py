@@ -1,4 +1,4 @@
-"""Tests of swimmer_fmu.rft against VALIDATION.md (resistive force theory).
+"""Tests of swimmer_fmu.rft (resistive force theory): closed forms and a 2-D quadrature.
 
 References: U1 = omega theta_max W^2 (C_dh/C_dL - 1) / (12 L) (paper eq. 3.1 / C3);
 power-law twist with C_dh = 2 C_dL: U/U(n=1) largest near n = 1, zero at n = 0

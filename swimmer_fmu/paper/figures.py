@@ -19,7 +19,8 @@ FIG3A_MAGNETIZATION = 3.0e5
 
 
 # Step-out lies between f_ref = 1000 Hz x B / 5 mT and 2 f_ref for every field (the
-# coarse grid's brackets); the full figure samples that octave in ~10 % steps.
+# base frequencies bracket it there); the full figure samples that octave in ~10 %
+# steps (docs/paper.md, fig. 3a).
 FIG3A_REFINE = (1.0, 1.1, 1.2, 1.3, 1.414, 1.55, 1.7, 1.85, 2.0)
 
 
