@@ -1,10 +1,12 @@
-"""Quick versions of the paper's figures 3b and 6a reproduce its trends.
+"""Quick versions of the paper's figures 3b, 6a and onset reproduce its trends.
 
 Quick = cosine 10 x 2 mesh, 16 steps per period (``swimmer_fmu.paper``); the
 figures run through the sweep engine on the local process pool, about half a
 minute each on two idle cores. The statements tested are the paper's (project
 notes, qualitative); where our result disagrees the test is an expected
-failure that states the measured figures.
+failure that states the measured figures. Also tested: the closed-form strip
+torsion (``swimmer_fmu.strip``, re-exported by the paper package), figure 10 (RFT,
+runs nothing), the command's usage errors and the files a figure writes.
 """
 
 import csv
@@ -208,6 +210,23 @@ def test_strip_twist_closed_form():
         paper.strip_twist(10, 0.5)
 
 
+def test_wagner_stiffening_is_the_cubic_over_its_linear_term():
+    """T / (G J tau) of the stiffened strip at its own rate, J = W h^3 / 3; the paper
+    package re-exports the closed forms of swimmer_fmu.strip."""
+    from swimmer_fmu import strip
+
+    assert paper.strip_twist is strip.strip_twist
+    assert paper.strip_torsion_rate is strip.strip_torsion_rate
+    for wh, nu in ((10.0, 0.3), (25.0, 0.45)):
+        for torque in (0.01, 1.0, 30.0):
+            t = float(strip.strip_torsion_rate(torque, width_thickness=wh, poisson_ratio=nu))
+            assert strip.wagner_stiffening(t, wh, nu) == pytest.approx(torque / (t / 3),
+                                                                       rel=1e-12)
+    assert strip.wagner_stiffening(0.0) == 1.0
+    np.testing.assert_allclose(strip.wagner_stiffening(np.array([0.0, 0.5]), 10.0, 0.3),
+                               [1.0, 1.0 + 1.3 * 100 * 0.25 / 60], rtol=1e-15)
+
+
 @pytest.fixture(scope="module")
 def onset(out):
     data, _, _ = paper.make_figure("onset", quick=True, out=out)
@@ -310,3 +329,24 @@ def test_fig10_from_rft_runs_nothing(tmp_path):
     assert ratio[0] == 0.0 and ratio[np.isclose(ns, 1.0)][0] == pytest.approx(1.0)
     assert ns[np.argmax(ratio)] == pytest.approx(1.0, abs=0.5)
     assert math.isfinite(ratio.sum())
+
+
+def test_figure_csv_is_replaced_whole(tmp_path):
+    """The CSV is written beside its place and renamed over it, never rewritten in
+    place: a reader that opened the previous file keeps reading it whole, the new file
+    is complete, and no temporary file stays."""
+    import os
+
+    _, _, csv_path = paper.make_figure("10", quick=True, out=tmp_path)
+    with open(csv_path) as reader:
+        _, _, again = paper.make_figure("10", quick=True, out=tmp_path)
+        assert again == csv_path
+        assert os.fstat(reader.fileno()).st_ino != os.stat(csv_path).st_ino
+        old = reader.read()
+    with open(csv_path) as fh:
+        written = fh.read()
+    assert old == written                          # the same figure, both complete
+    assert written.startswith("panel,series,x_label,x,y_label,y,key,periodic,")
+    assert written.count("\n") == 52
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10_quick.csv",
+                                                          "fig10_quick.png"]
