@@ -26,14 +26,24 @@ against the element-scale bending stiffness with no drag at all, which breaks
 down when Mn is large.) The gradient is written in closed form; its
 derivative, the load stiffness ``d f / d x`` (9 x 9 per element, symmetric), is
 taken by complex-step differentiation of the closed-form gradient, exact to
-round-off. This module imports nothing else from the package.
+round-off.
+
+The applied field turns about x (:class:`RotatingField`): its phase is integrated
+over each step and the rotation of that step is what the corotating integrator
+turns the film's frame with. This module imports nothing else from the package.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 __all__ = [
+    "RotatingField",
+    "FieldStep",
+    "rotation_x",
     "field_vector",
     "element_frames",
     "element_moments",
@@ -47,6 +57,75 @@ __all__ = [
 def field_vector(magnitude, phase):
     """Field rotating about x: ``B (0, cos phase, sin phase)``, T; shape (3,)."""
     return float(magnitude) * np.array([0.0, np.cos(phase), np.sin(phase)])
+
+
+def rotation_x(angle):
+    """Rotation matrix (3, 3) by ``angle`` (rad) about +x."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@dataclass(frozen=True)
+class FieldStep:
+    """What the field does over one time step.
+
+    Attributes
+    ----------
+    phase : float
+        Field angle at the end of the step, rad.
+    vector : (3,) float
+        Field at the end of the step, T (backward Euler evaluates the couples there).
+    angle : float
+        Angle the field turned by over the step, rad (``phase`` minus the start phase).
+    rotation : (3, 3) float
+        Rotation by ``angle`` about +x.
+    """
+
+    phase: float
+    vector: np.ndarray
+    angle: float
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True)
+class RotatingField:
+    """A homogeneous field ``B (0, cos phi, sin phi)`` turning about +x.
+
+    The phase is integrated, ``phi <- phi + s 2 pi f dt`` (never reset), so a
+    reversal of the direction ``s`` keeps the field continuous.
+
+    Parameters
+    ----------
+    magnitude : float
+        B, T (>= 0).
+    phase : float
+        phi now, rad.
+    direction : int
+        s in {-1, 0, +1}: the sense of rotation about +x (0 holds the field still).
+    frequency : float
+        f, Hz (>= 0).
+    """
+
+    magnitude: float
+    phase: float
+    direction: int
+    frequency: float
+
+    @property
+    def vector(self):
+        """The field now (3,), T."""
+        return field_vector(self.magnitude, self.phase)
+
+    @property
+    def is_still(self):
+        """True when the field does not turn (direction 0 or zero frequency)."""
+        return self.direction == 0 or self.frequency == 0
+
+    def step(self, dt):
+        """The :class:`FieldStep` over a time step ``dt`` (s) from now."""
+        phase = self.phase + self.direction * 2 * np.pi * self.frequency * dt
+        angle = phase - self.phase
+        return FieldStep(phase, field_vector(self.magnitude, phase), angle, rotation_x(angle))
 
 
 def _norm(v):

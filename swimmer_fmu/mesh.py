@@ -293,7 +293,7 @@ def _snap_lines(x, lines, length):
 
 
 def film_mesh(L, W, nx, ny, *, x_lines=(), grading="uniform", y_grading=None,
-              diagonals="alternate"):
+              diagonals="alternate", magnetic_parts=()):
     """Structured triangulation of the flat film ``[0, L] x [-W/2, W/2]`` at z = 0.
 
     Parameters
@@ -320,12 +320,22 @@ def film_mesh(L, W, nx, ny, *, x_lines=(), grading="uniform", y_grading=None,
     diagonals : {'alternate', 'right'}
         Cell diagonals alternating in a chequer pattern (mirror-symmetric mesh,
         default) or all in one direction.
+    magnetic_parts : sequence of (x0, x1)
+        x-intervals (m) of the magnetic parts, in order. Part ``k`` is the set of
+        triangles whose centroid lies strictly inside ``(x0, x1)``; with the
+        interval ends among ``x_lines`` that is every triangle of the part.
 
     Returns
     -------
     Mesh
         Nodes ordered x-fastest: node ``j * (nx + 1) + i`` is at ``(x_i, y_j)``.
-        Normals point to +z. Element tag ``'cell'`` is not set; use centroids.
+        Normals point to +z. Tags:
+
+        * element tags ``'magnetic_0'``, ``'magnetic_1'``, ... (one per entry of
+          ``magnetic_parts``) and ``'magnetic'`` (their union);
+        * node tags ``'edge_y_min'`` and ``'edge_y_max'`` (the long edges
+          y = -W/2 and y = +W/2), ``'end_x_min'`` and ``'end_x_max'`` (the ends
+          x = 0 and x = L).
     """
     L = _check_positive("L", L)
     W = _check_positive("W", W)
@@ -371,7 +381,23 @@ def film_mesh(L, W, nx, ny, *, x_lines=(), grading="uniform", y_grading=None,
     tri = np.empty((2 * i.size, 3), np.int64)
     tri[0::2] = t1
     tri[1::2] = t2
-    return Mesh(nodes, tri)
+    return Mesh(nodes, tri, *_film_tags(nodes, tri, nx, ny, magnetic_parts))
+
+
+def _film_tags(nodes, tri, nx, ny, magnetic_parts):
+    """Node and element tags of a structured film mesh (see :func:`film_mesh`)."""
+    cx = nodes[tri].mean(axis=1)[:, 0]     # the centroids' x, as Mesh.centroids
+    element_tags = {}
+    for k, part in enumerate(magnetic_parts):
+        x0, x1 = (float(v) for v in part)
+        element_tags[f"magnetic_{k}"] = (cx > x0) & (cx < x1)
+    element_tags["magnetic"] = np.zeros(tri.shape[0], bool)
+    for k in range(len(magnetic_parts)):
+        element_tags["magnetic"] |= element_tags[f"magnetic_{k}"]
+    column, row = np.arange(nodes.shape[0]) % (nx + 1), np.arange(nodes.shape[0]) // (nx + 1)
+    node_tags = {"edge_y_min": row == 0, "edge_y_max": row == ny,
+                 "end_x_min": column == 0, "end_x_max": column == nx}
+    return node_tags, element_tags
 
 
 def sphere_mesh(radius, refinement, center=(0.0, 0.0, 0.0)):

@@ -45,7 +45,9 @@ convention of :mod:`swimmer_fmu.rft`, which then predicts swimming toward -x
 for a field turning positively about +x). For the unidirectional design
 ``phi0`` only sets the initial phase of the field.
 
-This module imports nothing else from the package.
+Of the package this module imports only :mod:`swimmer_fmu.mesh` (the grading names
+and the piecewise-cosine grid, so that the smallest cell is checked on the grid the
+solver will build).
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ from dataclasses import dataclass
 from .mesh import GRADINGS, piecewise_cosine_points
 
 __all__ = ["SwimmerParameters", "Variable", "VARIABLES", "VARIABLE", "DESIGNS",
-           "MESH_GRADINGS", "INTEGRATORS"]
+           "MESH_GRADINGS", "INTEGRATORS", "check_field", "check_direction", "check_duration",
+           "is_real_number"]
 
 DESIGNS = ("bidirectional", "unidirectional")
 MESH_GRADINGS = GRADINGS       # the mesh module's gradings, by the same names
@@ -78,6 +81,28 @@ def _range_text(lo, lo_in, hi, hi_in):
 def is_real_number(value):
     """True for int, float and numpy scalars; False for bool, str and everything else."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_field(value):
+    """The field magnitude B as a float, T; ``ValueError`` unless a finite number >= 0."""
+    if not is_real_number(value) or not math.isfinite(float(value)) or value < 0:
+        raise ValueError(f"field must be a finite number >= 0 (T), got {value!r}")
+    return float(value)
+
+
+def check_direction(value):
+    """The rotation direction as an int; ``ValueError`` unless the integer -1, 0 or +1."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+            or value not in (-1, 0, 1):
+        raise ValueError(f"direction must be the integer -1, 0 or +1, got {value!r}")
+    return int(value)
+
+
+def check_duration(value):
+    """A duration as a float, s; ``ValueError`` unless a finite number >= 0."""
+    if not is_real_number(value) or not math.isfinite(float(value)) or value < 0:
+        raise ValueError(f"duration must be a finite number >= 0 (s), got {value!r}")
+    return float(value)
 
 
 def _check_float(name, value, lo, lo_in, hi, hi_in):
@@ -305,10 +330,11 @@ class SwimmerParameters:
         Initial field angle, rad: ``B(0) = B (0, cos phi0, sin phi0)``. Sets the
         handedness of the bidirectional twist (module docstring).
     imperfection : float
-        Dimensionless amplitude of an initial out-of-plane / twist imperfection
-        of the flat film (relative out-of-plane deflection, or twist in rad, as
-        the solver defines it), in [0, 0.1); 0 is a perfectly flat film. It
-        decides the handedness when ``phi0`` does not (``phi0 = 0`` or ``pi``).
+        Initial stress-free twist of the film as a fraction of pi, in [0, 0.1)
+        (dimensionless): the film and its magnetization are twisted about x
+        linearly in x, by ``imperfection * pi`` rad over the length; 0 is a
+        perfectly flat film. It decides the handedness when ``phi0`` does not
+        (``phi0 = 0`` or ``pi``).
     nx, ny : int
         Mesh cells along x and across the width (>= 1). The magnetic boundaries
         ``x = L0`` (and ``L - L0``) must be grid lines, so nx must leave one
@@ -322,7 +348,8 @@ class SwimmerParameters:
     steps_per_period : int
         Time steps per field period (>= 4). The default corotating integrator gives a
         periodic state that does not depend on it; transients are first order in the
-        step, so use 16-32 to resolve them.
+        step, so use 16-32 to resolve them. The solver's step is
+        :attr:`nominal_step` (also defined for a static field).
     newton_tol : float
         Residual tolerance of the Newton iterations, in (0, 1e-2]: the
         norm of the step equation's residual, forces times the film length and
@@ -331,10 +358,10 @@ class SwimmerParameters:
         go below the round-off of its own evaluation (the node positions are
         known to ``eps |x|``, which the stiffness of small cells turns into
         forces): where that floor, estimated at each tangent factorization, is
-        above ``newton_tol`` (fine cosine meshes, e.g. 56 x 11, where it is
-        ~1e-8), an iterate at or below the floor is accepted instead, once the
-        iterations no longer lower the residual fivefold there. On coarser
-        meshes the floor is far below the default 1e-8 (~1e-10 on 20 x 4) and
+        above ``newton_tol`` (fine cosine meshes such as 56 x 11, whose smallest
+        cells are stiffest), an iterate at or below the floor is accepted
+        instead, once the iterations no longer lower the residual fivefold
+        there. On coarse meshes the floor is far below the default tolerance and
         plays no part.
     max_newton_iterations : int
         Newton iterations per step before the step is cut (>= 1).
@@ -401,9 +428,7 @@ class SwimmerParameters:
             "speed scale omega W^2/L (m/s)": (self.speed_scale, False),
             "bending-moment scale G h^3 W / L (N m)": (
                 self.shear_modulus * self.thickness**3 * self.width / self.length, True),
-            "fluid-elastic time 12 mu W L^2 / (G h^3) (s)": (
-                12 * self.viscosity * self.width * self.length**2
-                / (self.shear_modulus * self.thickness**3), True),
+            "fluid-elastic time 12 mu W L^2 / (G h^3) (s)": (self.fluid_elastic_time, True),
             "smallest cell along x (m)": (self.length * _smallest_cell_fraction(
                 self.nx, self.mesh_grading,
                 [b / self.length for b in self.magnetic_boundaries]), True),
@@ -447,6 +472,33 @@ class SwimmerParameters:
     def time_step(self):
         """Default time step period / steps_per_period, s (inf for a static field)."""
         return self.period / self.steps_per_period
+
+    @property
+    def fluid_elastic_time(self):
+        """tau = 12 mu W L^2 / (G h^3), s: the time scale of a static field's response."""
+        return (12 * self.viscosity * self.width * self.length**2
+                / (self.shear_modulus * self.thickness**3))
+
+    @property
+    def nominal_step(self):
+        """The solver's nominal time step, s (finite also for a static field).
+
+        ``1 / (frequency steps_per_period)`` for a rotating field; for a static
+        field (frequency 0), ``2 pi tau / steps_per_period`` with tau the
+        fluid-elastic time 12 mu W L^2 / (G h^3), the film's own response time
+        standing in for the missing field period. (For f > 0 it equals
+        :attr:`time_step` up to the rounding of the division.)
+        """
+        if self.frequency > 0:
+            return 1.0 / (self.frequency * self.steps_per_period)
+        return 2 * math.pi * self.fluid_elastic_time / self.steps_per_period
+
+    @property
+    def nominal_period(self):
+        """``steps_per_period`` nominal steps, s: the field period, also for a static
+        field (:attr:`nominal_step`); the solver, its recorder and the run protocol
+        count periods in it."""
+        return self.nominal_step * self.steps_per_period
 
     @property
     def magnetic_length(self):

@@ -66,3 +66,20 @@ def test_load_stiffness_matches_finite_differences_and_is_symmetric(triangle):
 
 def test_field_vector_rotates_about_x():
     np.testing.assert_allclose(mg.field_vector(2.0, np.pi / 2), [0, 0, 2.0], atol=1e-15)
+
+
+def test_the_rotating_field_integrates_its_phase_and_turns_about_x():
+    f = mg.RotatingField(0.02, 0.3, -1, 50.0)
+    np.testing.assert_array_equal(f.vector, mg.field_vector(0.02, 0.3))
+    step = f.step(1e-3)
+    assert step.phase == 0.3 + -1 * 2 * np.pi * 50.0 * 1e-3
+    assert step.angle == step.phase - 0.3
+    np.testing.assert_array_equal(step.vector, mg.field_vector(0.02, step.phase))
+    R = step.rotation
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-15)
+    # the rotation of the step turns the start field onto the end field
+    np.testing.assert_allclose(R @ f.vector, step.vector, rtol=0, atol=1e-16)
+    np.testing.assert_array_equal(mg.rotation_x(0.0), np.eye(3))
+    assert not f.is_still
+    assert mg.RotatingField(0.02, 0.3, 0, 50.0).is_still
+    assert mg.RotatingField(0.02, 0.3, 1, 0.0).step(1.0).angle == 0.0

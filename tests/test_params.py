@@ -27,6 +27,46 @@ def test_defaults_valid_and_paper_values():
     assert p.time_step == pytest.approx(0.01 / 6)
 
 
+def test_nominal_step_and_period_for_rotating_and_static_fields():
+    """The solver's nominal step: 1 / (f steps_per_period) for f > 0; for a static
+    field 2 pi tau / steps_per_period, tau = 12 mu W L^2 / (G h^3). The nominal
+    period is steps_per_period of them, and is what the solver calls its period."""
+    from swimmer_fmu import Swimmer
+
+    p = SwimmerParameters(nx=4, ny=1)
+    assert p.nominal_step == 1.0 / (p.frequency * p.steps_per_period)
+    assert p.nominal_step == pytest.approx(p.time_step, rel=1e-15)
+    assert p.nominal_period == p.nominal_step * p.steps_per_period
+    s = p.replace(frequency=0.0)
+    tau = 12 * s.viscosity * s.width * s.length**2 / (s.shear_modulus * s.thickness**3)
+    assert s.fluid_elastic_time == tau
+    assert s.nominal_step == 2 * math.pi * tau / s.steps_per_period
+    assert math.isinf(s.period) and math.isfinite(s.nominal_period)
+    for q in (p, s):
+        sim = Swimmer(q)
+        assert (sim.dt, sim.period) == (q.nominal_step, q.nominal_period)
+
+
+@pytest.mark.parametrize("check, good, bad, match", [
+    ("check_field", [(0, 0.0), (0.1, 0.1), (np.float32(2.0), 2.0)],
+     [-1e-3, math.inf, math.nan, "1", True, None], r"field must be a finite number >= 0 \(T\)"),
+    ("check_duration", [(0, 0.0), (1e-3, 1e-3)],
+     [-1.0, math.inf, "x", False], r"duration must be a finite number >= 0 \(s\)"),
+    ("check_direction", [(-1, -1), (0, 0), (np.int64(1), 1)],
+     [2, 1.0, True, np.bool_(True), "1", None], r"direction must be the integer -1, 0 or \+1"),
+])
+def test_input_validators(check, good, bad, match):
+    import swimmer_fmu.params as params
+
+    f = getattr(params, check)
+    for value, expected in good:
+        out = f(value)
+        assert out == expected and type(out) is type(expected)
+    for value in bad:
+        with pytest.raises(ValueError, match=match):
+            f(value)
+
+
 def test_default_groups_are_the_papers_bidirectional_setting():
     """Fn ~ 1 and Mn = 300 Fn (paper fig. 6a); values documented in the module."""
     p = SwimmerParameters()
