@@ -60,12 +60,12 @@ try:  # BLAS thread control; optional so that hosts with only numpy and scipy wo
 except ImportError:  # pragma: no cover
     _threadpool_limits = None
 
-from . import magnetics
-from .mesh import film_mesh
-from .params import INTEGRATORS as _PARAM_INTEGRATORS
-from .params import SwimmerParameters, is_real_number
-from .shell import ShellModel, rotation_update
-from .stokes import single_layer_matrix, traction_force_matrix
+from .. import magnetics
+from ..mesh import film_mesh
+from ..params import INTEGRATORS as _PARAM_INTEGRATORS
+from ..params import SwimmerParameters, is_real_number
+from ..shell import ShellModel, rotation_update
+from ..stokes import single_layer_matrix, traction_force_matrix
 
 __all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
            "Recorder", "INTEGRATORS"]
