@@ -51,18 +51,14 @@ def child_cold(nx, ny):
     p = SwimmerParameters(nx=nx, ny=ny)
     sim = Swimmer(p)
     counts = {"tries": 0, "factorizations": 0, "substeps": 0}
-    try_step = sim._try_step  # counted through the private hook: a benchmark, not an API
 
-    def counted(dt, globalize=False):
-        ok = try_step(dt, globalize)
+    def counted(s, attempt):
         counts["tries"] += 1
-        counts["substeps"] += bool(ok)
-        counts["factorizations"] += sim.last_factorizations
-        return ok
+        counts["substeps"] += bool(attempt.converged)
+        counts["factorizations"] += attempt.factorizations
 
-    sim._try_step = counted
     t0 = time.perf_counter()
-    sim.advance(sim.dt, direction=0)
+    sim.advance(sim.dt, direction=0, on_try=counted)
     wall = time.perf_counter() - t0
     return {"wall": wall, "tries": counts["tries"], "substeps": counts["substeps"],
             "factorizations": counts["factorizations"],

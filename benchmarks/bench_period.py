@@ -98,7 +98,8 @@ def child_time(design, nx, ny, path):
     st.positions, st.rotations = z["positions"].copy(), z["rotations"].copy()
     st.velocity = z["velocity"].copy()
     if hasattr(st, "track"):       # revisions that keep a centroid track in the state
-        st.track = np.array([[st.time, *(sim._weights @ st.positions)]])
+        weights = sim.model.weights if hasattr(sim, "model") else sim._weights
+        st.track = np.array([[st.time, *(weights @ st.positions)]])
     sim.set_state(st)
     sim.advance(0.25 * p.period)                      # warm-up, not timed
     x0 = sim.centroid[0]

@@ -150,7 +150,7 @@ def make_params(design, **kw):
 def magnetic_end_cells(sim):
     """Cells along x in the magnetic part at x = 0."""
     p = sim.params
-    return int(np.sum(sim.mesh.centroids[:, 0] < p.magnetic_length)) // (2 * p.ny)
+    return int(np.sum(sim.mesh.element_tags["magnetic_0"])) // (2 * p.ny)
 
 
 class StaticState:
@@ -189,10 +189,7 @@ def interpolate_state(source, target):
     new.direction, new.steps = st.direction, st.steps
     new.positions, new.rotations = pos, rot
     new.velocity, new.angular_velocity = st.velocity.copy(), st.angular_velocity.copy()
-    w = np.zeros(target.n_nodes)        # area-lumped node weights, as the solver's centroid
-    for k in range(3):
-        np.add.at(w, target.mesh.triangles[:, k], target.mesh.areas / 3.0)
-    new.track = np.array([[st.time, *(w / w.sum()) @ pos]])
+    new.track = np.array([[st.time, *target.model.weights @ pos]])   # the solver's centroid
     new.fingerprint = ""
     target.set_state(new)
 

@@ -324,15 +324,14 @@ def test_a_cold_start_reports_its_progress_from_inside_the_step():
     assert all(t == 0.0 for t, _ in seen)          # inside the one try: no time yet
 
 
-def test_a_cut_first_step_reports_its_progress(monkeypatch):
+def test_a_cut_first_step_reports_its_progress():
     """With the immediate globalization switched off the same start is cut into
     sub-steps (halvings, then the globalized try at dt / 16): the hook reports
     the fraction done, which after each converged sub-step is the time done over
-    the step."""
-    import swimmer_fmu.solver as solver_module
-    monkeypatch.setattr(solver_module, "_FAR_TURN", math.inf)
+    the step. (``SolverOptions(far_turn=inf)``: no try counts as far out.)"""
+    from swimmer_fmu.solver import SolverOptions
     p = SwimmerParameters(nx=6, ny=1, steps_per_period=8)
-    sim = Swimmer(p)
+    sim = Swimmer(p, options=SolverOptions(far_turn=math.inf))
     seen, steps = [], []
     sim.advance(sim.dt, direction=0, callback=lambda s: steps.append(s.time),
                 substep=lambda s, f: seen.append((s.time, f)))
@@ -353,30 +352,24 @@ def test_cli_progress_moves_during_a_cut_first_step(tmp_path, capsys):
     assert "(sub-steps of step 1)" in err
 
 
-def test_the_twisted_start_solves_the_same_cold_step_with_few_factorizations(monkeypatch):
+def test_the_twisted_start_solves_the_same_cold_step_with_few_factorizations():
     """The cold start of the bidirectional default (Mn = 300 switched on at a right
     angle to the magnetization) is globalized from a reduced twist solve: the
-    film's cross-sections turned exactly about its axis (Swimmer._twist_start).
-    It solves the same implicit step as the damped Newton from the flat film, in
-    far fewer factorizations. Measured (the failed first try included): 7
-    factorizations against 34 on 10x2, the two solutions 7e-10 L apart; on 20x4
-    5 against 32, 4e-12 L apart."""
+    film's cross-sections turned exactly about its axis
+    (swimmer_fmu.solver.coldstart.twist_start). It solves the same implicit step
+    as the damped Newton from the flat film (``SolverOptions(twisted_start=False)``),
+    in far fewer factorizations (the failed first try included)."""
+    from swimmer_fmu.solver import SolverOptions
     p = SwimmerParameters(nx=10, ny=2)
     runs = {}
     for name in ("twisted", "flat"):
-        sim = Swimmer(p)
-        if name == "flat":
-            monkeypatch.setattr(sim, "_twist_start", lambda *a: None)
+        sim = Swimmer(p, options=SolverOptions(twisted_start=name == "twisted"))
         count = [0]
-        try_step = sim._try_step
 
-        def counted(dt, globalize=False, sim=sim, count=count, try_step=try_step):
-            ok = try_step(dt, globalize)
-            count[0] += sim.last_factorizations
-            return ok
+        def counted(s, attempt, count=count):
+            count[0] += attempt.factorizations
 
-        monkeypatch.setattr(sim, "_try_step", counted)
-        sim.advance(sim.dt, direction=0)
+        sim.advance(sim.dt, direction=0, on_try=counted)
         runs[name] = (count[0], sim.positions, sim.twist_profile()[1])
     (nt, xt, tt), (nf, xf, tf) = runs["twisted"], runs["flat"]
     assert np.max(np.abs(xt - xf)) < 1e-7 * p.length

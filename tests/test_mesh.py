@@ -367,4 +367,44 @@ def test_swimmer_parameter_piecewise_cosine(design, fraction, nx, per_end):
     breaks = [b / p.length for b in p.magnetic_boundaries]
     assert _smallest_cell_fraction(nx, "piecewise_cosine", breaks) == \
         pytest.approx(np.diff(xs).min() / p.length, rel=1e-12)
-    assert int(np.sum(sim.mesh.centroids[:, 0] < p.magnetic_length)) == 2 * per_end * 4
+    assert int(np.sum(sim.mesh.element_tags["magnetic_0"])) == 2 * per_end * 4
+
+
+def test_film_mesh_tags_the_magnetic_parts_the_edges_and_the_ends():
+    """The magnetic parts are the triangles whose centroid lies inside the part's
+    x-interval (the selection the solver made by coordinates), the union is
+    'magnetic'; the edges and ends are the nodes on y = -W/2, +W/2, x = 0, L."""
+    L, W, nx, ny = 1e-4, 2e-5, 12, 3
+    parts = [(0.0, 0.1 * L), (0.9 * L, L)]
+    m = film_mesh(L, W, nx, ny, x_lines=[0.1 * L, 0.9 * L], grading="cosine",
+                  magnetic_parts=parts)
+    cx = m.centroids[:, 0]
+    for k, (a, b) in enumerate(parts):
+        np.testing.assert_array_equal(m.element_tags[f"magnetic_{k}"], (cx > a) & (cx < b))
+        # every cell between the part's grid lines, two triangles each
+        cells = int(np.sum((np.unique(m.nodes[:, 0])[1:] <= b + 1e-15 * L)
+                           & (np.unique(m.nodes[:, 0])[:-1] >= a - 1e-15 * L)))
+        assert m.element_tags[f"magnetic_{k}"].sum() == 2 * cells * ny
+    np.testing.assert_array_equal(m.element_tags["magnetic"],
+                                  m.element_tags["magnetic_0"] | m.element_tags["magnetic_1"])
+    assert not np.any(m.element_tags["magnetic_0"] & m.element_tags["magnetic_1"])
+    x, y = m.nodes[:, 0], m.nodes[:, 1]
+    np.testing.assert_array_equal(m.node_tags["edge_y_min"], y == -W / 2)
+    np.testing.assert_array_equal(m.node_tags["edge_y_max"], y == W / 2)
+    np.testing.assert_array_equal(m.node_tags["end_x_min"], x == 0.0)
+    np.testing.assert_array_equal(m.node_tags["end_x_max"], x == L)
+    assert m.node_tags["edge_y_min"].sum() == nx + 1 and m.node_tags["end_x_max"].sum() == ny + 1
+    # tags survive a rigid transformation; without parts only the empty union is set
+    assert set(m.transformed(np.eye(3), (1.0, 0, 0)).element_tags) == set(m.element_tags)
+    plain = film_mesh(L, W, nx, ny)
+    assert set(plain.element_tags) == {"magnetic"} and not plain.element_tags["magnetic"].any()
+
+
+def test_the_solver_selects_the_tagged_magnetic_elements():
+    from swimmer_fmu import Swimmer, SwimmerParameters
+
+    sim = Swimmer(SwimmerParameters(nx=10, ny=2))
+    tags = sim.mesh.element_tags
+    np.testing.assert_array_equal(sim.model.mag_tri, sim.mesh.triangles[tags["magnetic"]])
+    np.testing.assert_array_equal(sim.model.mag_part, np.where(tags["magnetic_0"], 0, 1)[
+        tags["magnetic"]])

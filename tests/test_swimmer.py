@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from swimmer_fmu import Swimmer, SwimmerParameters
-from swimmer_fmu.solver import SwimmerConvergenceError, SwimmerState
+from swimmer_fmu.solver import SolverOptions, SwimmerConvergenceError, SwimmerState
 from swimmer_fmu.stokes import resistance_matrix
 
 COARSE = dict(nx=10, ny=2)
@@ -618,24 +618,25 @@ def test_a_periodic_step_costs_one_factorization(design):
     """In the periodic state the predictor (the film turned with the field, plus
     the last step's tilt and centroid velocity turned with it) is close enough,
     and rigid turns of a Newton increment are applied exactly, so every step of
-    the default scheme factorizes the coupled tangent once. (Before: the
-    bidirectional film's slow tilt, applied additively, stretched the pre-twisted
-    film and cost a second factorization per step.)"""
+    the default scheme factorizes the coupled tangent once. (Applied additively,
+    the bidirectional film's slow tilt would stretch the pre-twisted film and cost
+    a second factorization per step.)"""
     p, sim = _periodic(design, nx=10, ny=2)
     counts = []
     sim.advance(p.period, callback=lambda s: counts.append(s.last_factorizations))
     assert counts == [1] * p.steps_per_period
 
 
-def test_exact_rigid_update_changes_the_newton_path_not_the_solution(monkeypatch):
-    """The same period with the plain additive update of the translations lands
-    on the same state to within the Newton tolerance."""
+def test_exact_rigid_update_changes_the_newton_path_not_the_solution():
+    """The same period with the plain additive update of the translations
+    (``SolverOptions(exact_rigid_update=False)``) lands on the same state to
+    within the Newton tolerance."""
     p, sim = _periodic("bidirectional", nx=10, ny=2)
     start = sim.get_state()
     sim.advance(p.period)
     a = sim.positions
+    sim = Swimmer(p, options=SolverOptions(exact_rigid_update=False))
     sim.set_state(start)
-    monkeypatch.setattr(Swimmer, "_translate", lambda self, X0, u, d: u + d)
     sim.advance(p.period)
     assert sim.last_factorizations >= 1
     np.testing.assert_allclose(sim.positions, a, rtol=0, atol=1e-7 * p.length)
@@ -658,19 +659,15 @@ def test_a_rotating_field_cold_start_is_resolved_in_time():
     for history in ("default", "short"):
         sim = Swimmer(p)
         tries = []
-        try_step = sim._try_step
 
-        def counted(dt, globalize=False, tries=tries, try_step=try_step):
-            tries.append(dt)
-            return try_step(dt, globalize)
+        def counted(s, attempt, tries=tries):
+            tries.append(attempt.dt)
 
-        sim._try_step = counted
         if history == "default":
-            sim.advance(p.period, direction=1)
+            sim.advance(p.period, direction=1, on_try=counted)
         else:
             for _ in range(64):
-                sim.advance(p.period / 64, direction=1)
-        sim._try_step = try_step
+                sim.advance(p.period / 64, direction=1, on_try=counted)
         out = sim.run(cycles=3, direction=1)
         X = sim.positions
         _, vecs = np.linalg.eigh((X - X.mean(0)).T @ (X - X.mean(0)))

@@ -1,0 +1,261 @@
+"""The implicit step problem: residual, tangent and round-off floor of one step.
+
+A step from the configuration ``(X0, Q0)`` over ``dt`` in the field ``B`` (at the
+end of the step) solves, for the translation increment ``u`` and the nodal
+rotations ``Q``,
+
+    f_int(X0 + u, Q) + A^T D v(u) - A^T f_mag(X0 + u, B) = 0,
+
+``v = w0 + u / dt + spin x u`` the nodal velocities the drag acts on (``w0 = 0``,
+``spin = 0`` in the laboratory frame; the velocity and spin of the frame turning
+with the field for the corotating integrator). :class:`StepProblem` holds one such
+step and evaluates everything the Newton family needs; it counts its tangent
+factorizations and adds its wall times to the swimmer's ``timings``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+import scipy.linalg as sla
+
+from .. import magnetics
+from ..shell import rotation_update
+from ..stokes import single_layer_matrix
+from .options import SolverOptions
+
+__all__ = ["StepProblem", "drag_matrix", "rigid_rotation"]
+
+
+def _skew(v):
+    """Skew matrix (3, 3) of v (3,): ``_skew(a) @ b = a x b``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def drag_matrix(model, X, timings):
+    """Drag matrix ``D = Mt Gf^-1`` (3N, 3N) of the film at ``X``: nodal forces on
+    the fluid of nodal velocities (``Gf`` the single-layer matrix there)."""
+    t0 = _time.perf_counter()
+    G = single_layer_matrix(X, model.triangles, model.params.viscosity)
+    t1 = _time.perf_counter()
+    lu = sla.lu_factor(G, overwrite_a=True, check_finite=False)
+    D = sla.lu_solve(lu, model.mt, trans=1, check_finite=False).T
+    timings["fluid_assembly"] += t1 - t0
+    timings["fluid_factorization"] += _time.perf_counter() - t1
+    return D
+
+
+def rigid_rotation(weights, r, d):
+    """Least-squares small rotation ``w`` of the displacements ``d`` (N, 3) of points
+    ``r`` (N, 3, relative to their weighted centroid): ``d ~ t + w x r``."""
+    wts = weights[:, None]
+    J = np.sum(wts * np.sum(r * r, axis=1, keepdims=True)) * np.eye(3) - (r * wts).T @ r
+    return np.linalg.solve(J, np.sum(wts * np.cross(r, d), axis=0))
+
+
+class StepProblem:
+    """One implicit step: its data and the evaluations of the Newton family.
+
+    Parameters
+    ----------
+    model : FilmModel
+    dt : float
+        Step length, s.
+    B_vec : (3,) float
+        Field at the end of the step, T.
+    X0 : (N, 3) float
+        Positions at the start of the step, m.
+    Q0 : (N, 3, 3) float
+        Nodal rotations at the start of the step.
+    D : (3N, 3N) float
+        Drag matrix the step uses (turned with the field when corotating).
+    frame : tuple (w0 (N, 3), spin (3,)) or None
+        Velocity of the moving frame's points and its spin (None: the laboratory).
+    options : SolverOptions
+    timings : dict
+        Wall-time accumulators (``shell_assembly``, ``tangent_assembly``,
+        ``newton_solve``), added to in place.
+
+    Attributes
+    ----------
+    factorizations : int
+        Tangent factorizations made so far.
+    """
+
+    def __init__(self, model, dt, B_vec, X0, Q0, D, frame=None, options=None, timings=None):
+        n = model.n_nodes
+        self.model = model
+        self.dt = dt
+        self.B_vec = B_vec
+        self.X0 = X0
+        self.Q0 = Q0
+        self.D = D
+        self.frame = frame
+        self.w0, self.spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        self.options = SolverOptions() if options is None else options
+        self.timings = {"shell_assembly": 0.0, "tangent_assembly": 0.0,
+                        "newton_solve": 0.0} if timings is None else timings
+        self.factorizations = 0
+
+    @property
+    def tol(self):
+        """The Newton tolerance (units of the residual norm)."""
+        return self.model.params.newton_tol
+
+    def residual(self, u, Q):
+        """Residual of the step equation at ``(X0 + u, Q)``: ``(r, |r|, drag, f_mag)``,
+        ``|r|`` in units of the moment scale; ``(None,) * 4`` if not finite."""
+        m = self.model
+        X = self.X0 + u
+        t0 = _time.perf_counter()
+        f_int, _ = m.shell.forces(X, Q, tangent=False)
+        self.timings["shell_assembly"] += _time.perf_counter() - t0
+        f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
+        r = np.array(f_int, float, copy=True)
+        drag = self.D @ self.drag_velocity(u).ravel()
+        tdof = m.tdof
+        r[tdof] += drag - f_mag.ravel()
+        if not np.all(np.isfinite(r)):
+            return None, None, None, None
+        return r, m.residual_norm(r), drag, f_mag
+
+    def drag_velocity(self, u):
+        """The nodal velocities the drag acts on, ``w0 + u / dt + spin x u`` (N, 3)."""
+        vel = self.w0 + u / self.dt
+        if self.spin[0] != 0.0:
+            vel += np.cross(self.spin, u)
+        return vel
+
+    def round_off_floor(self, X, K, Km, f_abs, vel):
+        """Round-off floor of the residual norm at positions ``X`` (units of ``|r|``).
+
+        The residual sums element internal forces, the drag ``D v`` and the
+        magnetic element loads. Its round-off has two parts: the rounding of
+        the state itself (positions carry ``eps |X|``, rotations ``eps`` rad),
+        which the stiffnesses turn into forces, and the cancellation of the
+        summed terms. First-order bound, component by component::
+
+            eps (|K_shell| q + |K_mag| |X| + sum_e |f_e| + |D| |v| + sum_e |f_mag,e|)
+
+        with ``q = (|X|, 1)`` per node (translations, rotations), ``K`` the shell
+        tangent (sparse), ``Km`` the magnetic element blocks, ``f_abs`` the
+        assembled element force magnitudes and ``v`` the velocities the drag
+        acts on; the floor is its norm in the units of :meth:`residual`. A
+        residual below it is zero to working precision.
+        """
+        m = self.model
+        eps = np.finfo(float).eps
+        n = m.n_nodes
+        ax = np.abs(X)
+        q = np.ones((n, 6))
+        q[:, :3] = ax
+        noise = abs(K) @ q.ravel() + f_abs
+        km = np.einsum("eij,ej->ei", np.abs(Km), ax[m.mag_tri].reshape(-1, 9))
+        tn = np.bincount(m.mag_dofs.ravel(), km.ravel(), 3 * n)
+        tn += np.abs(self.D) @ np.abs(np.asarray(vel).ravel())
+        tn += magnetics.magnetic_force_magnitudes(X, m.mag_tri, m.mag_m, self.B_vec).ravel()
+        noise[m.tdof] += tn
+        return eps * m.residual_norm(noise)
+
+    def factor_tangent(self, X, Q, extra=0.0, vel=None):
+        """LU factors of the coupled tangent at (X, Q), units equilibrated.
+
+        The tangent is ``K_shell + P_t^T (D (I (1 / dt + extra) + [spin x]) - K_mag) P_t``
+        (6N, 6N); rows and columns of translations are scaled by the film length
+        so that its entries are commensurate. With ``vel`` (the velocities the
+        drag acts on at X) returns ``(lu, floor)``, ``floor`` the residual's
+        round-off floor there (:meth:`round_off_floor`; 0 when the options take
+        the floor away). None if it fails.
+        """
+        m = self.model
+        t0 = _time.perf_counter()
+        _, K, f_abs = m.shell._assemble(X, Q, True)
+        t1 = _time.perf_counter()
+        A, Km = self.translation_block(X, extra)
+        if vel is None:
+            floor = None
+        elif self.options.round_off_floor:
+            floor = self.round_off_floor(X, K, Km, f_abs, vel)
+        else:
+            floor = 0.0
+        Kt = K.toarray()
+        Kt[np.ix_(m.tdof, m.tdof)] += A
+        sc = m.dof_scale
+        Kt *= sc[:, None]
+        Kt *= sc[None, :]
+        t2 = _time.perf_counter()
+        try:
+            lu = sla.lu_factor(Kt, overwrite_a=True, check_finite=False)
+        except (sla.LinAlgError, ValueError):
+            return None
+        t3 = _time.perf_counter()
+        self.timings["shell_assembly"] += t1 - t0
+        self.timings["tangent_assembly"] += t2 - t1
+        self.timings["newton_solve"] += t3 - t2
+        self.factorizations += 1
+        return lu if vel is None else (lu, floor)
+
+    def translation_block(self, X, extra=0.0):
+        """The fluid and magnetic part of the tangent, on the translations (3N, 3N):
+        ``D (I (1 / dt + extra) + [spin x]) - K_mag``; returns it and the magnetic
+        element blocks ``K_mag`` (Em, 9, 9)."""
+        m = self.model
+        D = self.D
+        A = D * (1.0 / self.dt + extra)
+        if self.spin[0] != 0.0:
+            n3 = D.shape[0]
+            A += (D.reshape(n3, -1, 3) @ _skew(self.spin)).reshape(n3, n3)
+        Km = magnetics.magnetic_stiffness(X, m.mag_tri, m.mag_m, self.B_vec)
+        np.subtract.at(A.reshape(-1), m.mag_flat, Km.ravel())
+        return A, Km
+
+    def turn(self, X, delta):
+        """Largest turn (rad) that the increment ``delta`` gives a nodal triad or a
+        mesh edge of the configuration ``X`` (edge: change of the edge vector
+        over its length; rigid translations do not count)."""
+        m = self.model
+        d = delta[m.tdof].reshape(-1, 3)
+        i, j = m.edges[:, 0], m.edges[:, 1]
+        edge = np.linalg.norm(d[j] - d[i], axis=1) / np.linalg.norm(X[j] - X[i], axis=1)
+        return float(max(np.max(np.abs(delta[m.rdof])), np.max(edge)))
+
+    def translate(self, u, d):
+        """Displacement after the Newton increment ``d`` (N, 3) of the translations.
+
+        The increment's rigid rotation (least-squares fit ``w`` about the
+        centroid ``c``) is applied exactly, ``x -> c + exp(w)(x - c)``, and
+        only the rest additively. Applied additively, ``x + w x (x - c)``
+        stretches the film by O(|w|^2), and a membrane-stiff, pre-twisted film
+        answers that spurious stretch with forces that cost a Newton iteration
+        when the step tilts the film even slightly. The difference is of second
+        order in ``d``, so Newton still converges quadratically to the same
+        solution; only its path changes. Increments that turn the film by more
+        than 0.01 rad (a snap, a cold start) are applied additively, as are all
+        when the options switch the exact update off.
+        """
+        if not self.options.exact_rigid_update:
+            return u + d
+        X = self.X0 + u
+        r = X - self.model.weights @ X
+        w = rigid_rotation(self.model.weights, r, d)
+        angle = math.sqrt(float(w @ w))
+        if not np.isfinite(angle) or angle < 1e-12 or angle > 1e-2:
+            # large increments are far from the solution (a snap, a cold start):
+            # there the fit is no rigid turn and the plain update is as good
+            return u + d
+        R = rotation_update(np.eye(3)[None], w[None])[0]
+        # exact rotation of the rigid part, minus its linearization already in d
+        return u + d + r @ (R - np.eye(3)).T - np.cross(w, r)
+
+    def update(self, u, Q, delta, a=None):
+        """The iterate after the increment ``delta`` (6N,), scaled by ``a`` if given:
+        translations through :meth:`translate`, rotations multiplicatively."""
+        m = self.model
+        n = m.n_nodes
+        if a is None:
+            return (self.translate(u, delta[m.tdof].reshape(n, 3)),
+                    rotation_update(Q, delta[m.rdof].reshape(n, 3)))
+        return (self.translate(u, a * delta[m.tdof].reshape(n, 3)),
+                rotation_update(Q, a * delta[m.rdof].reshape(n, 3)))
