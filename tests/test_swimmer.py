@@ -374,8 +374,8 @@ def test_time_step_convergence_order():
           .run(cycles=3).swimming_speed / uni(10.0, 10.0).speed_scale for n in (16, 32, 64)]
     order = math.log2(abs(us[0] - us[1]) / abs(us[1] - us[2]))
     assert 0.8 < order < 2.6, (us, order)
-    # the default (32 steps) against the extrapolated limit: measured 1.1 %
-    # (also 1.1 % on the 20 x 4 mesh, benchmarks/convergence_swimmer.py)
+    # 32 laboratory-frame steps against the extrapolated limit: about 1 % off
+    # (also on the 20 x 4 mesh, benchmarks/convergence_swimmer.py)
     limit = us[2] + (us[2] - us[1]) / (2**order - 1)
     assert abs(us[1] - limit) < 0.015 * abs(limit), (us, limit)
 
@@ -448,7 +448,7 @@ def test_default_scheme_matches_the_128_step_limit(design):
     """One period of the default scheme (corotating, default steps per period)
     against the Richardson limit of laboratory-frame backward Euler at 32 / 64 /
     128 steps per period, all in the periodic state on the same mesh (10 x 2):
-    within 0.5 % (the goal of issue 10). Measured on 20 x 4
+    within 0.5 %. On 20 x 4
     (benchmarks/convergence_swimmer.py): 0.003 % (unidirectional) and 0.002 %
     (bidirectional), where 32 laboratory steps are 1.1 % and 0.6 % off."""
     if design == "unidirectional":
@@ -462,7 +462,7 @@ def test_default_scheme_matches_the_128_step_limit(design):
     default = SwimmerParameters().steps_per_period
     u = _periodic_speed(make(default), "corotating", twist, cycles)
     assert abs(u - limit) < 0.005 * abs(limit), (u, limit, us)
-    # ... and far closer than the old default (32 laboratory-frame steps)
+    # ... and far closer than 32 laboratory-frame steps (five times as many)
     assert abs(u - limit) < 0.2 * abs(us[0] - limit), (u, limit, us)
 
 

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field as dc_field, fields
 
 import numpy as np
 
-__all__ = ["SwimmerState", "SwimmerConvergenceError", "check_state_values"]
+__all__ = ["SwimmerState", "SwimmerConvergenceError", "check_state_values", "extended_track",
+           "track_velocity"]
 
 
 class SwimmerConvergenceError(RuntimeError):
@@ -184,3 +185,27 @@ def check_state_values(state, n):
         raise ValueError("state.track must be a finite (k >= 1, 4) array of [t, centroid] rows, "
                          "increasing in t and ending at state.time")
 
+
+
+def track_velocity(track, window):
+    """Mean centroid velocity (3,), m/s, over the last ``window`` seconds of a track
+    (``[t, cx, cy, cz]`` rows), cut to the time it covers; zero over no time. The
+    centroid is interpolated linearly between the rows."""
+    tr = track
+    t1 = tr[-1, 0]
+    t0 = max(t1 - window, tr[0, 0])
+    if t1 - t0 <= 0:
+        return np.zeros(3)
+    c0 = np.array([np.interp(t0, tr[:, 0], tr[:, k]) for k in (1, 2, 3)])
+    return (tr[-1, 1:] - c0) / (t1 - t0)
+
+
+def extended_track(track, time, centroid, period):
+    """The track with the row ``[time, *centroid]`` appended, cut to the last
+    ``period`` (and the row before it, so that a period is always covered)."""
+    row = np.array([[time, *centroid]])
+    tr = np.vstack([track, row]) if track.size else row
+    old = np.nonzero(tr[:, 0] <= tr[-1, 0] - period * (1 + 1e-9))[0]
+    if old.size:
+        tr = tr[old[-1]:]
+    return tr

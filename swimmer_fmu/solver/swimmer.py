@@ -25,7 +25,7 @@ from ..params import INTEGRATORS, SwimmerParameters, check_direction, check_dura
 from .model import build_film_model
 from .options import Globalize, SolverOptions
 from .recording import Recorder
-from .state import SwimmerState, check_state_values
+from .state import SwimmerState, check_state_values, extended_track, track_velocity
 from .step import StepAttempt, Stepper
 from .substeps import ProgressReporter, advance_substeps
 
@@ -69,14 +69,12 @@ class Swimmer:
             integrator = getattr(params, "integrator", "corotating")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        self.integrator = integrator
         if not isinstance(params, SwimmerParameters):
             raise TypeError(f"params must be a SwimmerParameters, got {type(params).__name__}")
         if options is None:
             options = SolverOptions()
         if not isinstance(options, SolverOptions):
             raise TypeError(f"options must be a SolverOptions, got {type(options).__name__}")
-        self.options = options
         self.params = p = params
         self.model = m = build_film_model(p)
         n = m.n_nodes
@@ -90,6 +88,16 @@ class Swimmer:
         self._equilibrium_residual = np.zeros(2)
 
     # ------------------------------------------------------------ the film
+    @property
+    def integrator(self):
+        """The time integrator, 'corotating' or 'backward_euler'."""
+        return self._stepper.integrator
+
+    @property
+    def options(self):
+        """The :class:`SolverOptions` of the nonlinear solve."""
+        return self._stepper.options
+
     @property
     def mesh(self):
         """The flat film mesh (:class:`~swimmer_fmu.mesh.Mesh`, magnetic parts tagged)."""
@@ -246,23 +254,12 @@ class Swimmer:
         T = self.period if window is None else float(window)
         if not (math.isfinite(T) and T > 0):
             raise ValueError(f"window must be a finite number > 0 (s), got {window!r}")
-        tr = self._state.track
-        t1 = tr[-1, 0]
-        t0 = max(t1 - T, tr[0, 0])
-        if t1 - t0 <= 0:
-            return np.zeros(3)
-        c0 = np.array([np.interp(t0, tr[:, 0], tr[:, k]) for k in (1, 2, 3)])
-        return (tr[-1, 1:] - c0) / (t1 - t0)
+        return track_velocity(self._state.track, T)
 
     def _extend_track(self):
         """Append the current centroid to the track, keep the last period (and one more)."""
-        tr = self._state.track
-        row = np.array([[self._state.time, *self.centroid]])
-        tr = np.vstack([tr, row]) if tr.size else row
-        old = np.nonzero(tr[:, 0] <= tr[-1, 0] - self.period * (1 + 1e-9))[0]
-        if old.size:
-            tr = tr[old[-1]:]
-        self._state.track = tr
+        self._state.track = extended_track(self._state.track, self._state.time, self.centroid,
+                                           self.period)
 
     # --------------------------------------------------------------- geometry
     def twist_profile(self):
@@ -329,7 +326,7 @@ class Swimmer:
 
         def substeps():
             advance_substeps(dt, attempt, max_step_cuts=self.params.max_step_cuts,
-                             options=self.options, still=self.rotating_field.is_still,
+                             options=self._stepper.options, still=self.rotating_field.is_still,
                              reporter=reporter, now=lambda: self.time)
 
         if self.blas_threads is not None and _threadpool_limits is not None:
