@@ -386,8 +386,7 @@ class Swimmer:
         self._state.time = t_end  # no round-off drift: land exactly
         self._state.track[-1, 0] = t_end
 
-    def run(self, cycles=8, field=None, direction=None, callback=None, substep=None,
-            on_try=None):
+    def run(self, cycles=8, field=None, direction=None, callback=None, substep=None):
         """Run ``cycles`` field periods and record every step.
 
         Parameters
@@ -398,7 +397,6 @@ class Swimmer:
             if it is still 0.
         callback : callable(swimmer), optional
         substep : callable(swimmer, fraction), optional
-        on_try : callable(swimmer, attempt), optional
             See :meth:`advance`.
 
         Returns
@@ -425,6 +423,6 @@ class Swimmer:
         rec = Recorder(self)
         rec.mark_rotation()
         for _ in range(int(cycles) * self.params.steps_per_period):
-            self.advance(self._dt_nominal, callback=callback, substep=substep, on_try=on_try)
+            self.advance(self._dt_nominal, callback=callback, substep=substep)
             rec.sample()
         return rec.result()
