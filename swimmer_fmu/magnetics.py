@@ -40,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._vec import dot, norm
+
 __all__ = [
     "RotatingField",
     "FieldStep",
@@ -129,12 +131,13 @@ class RotatingField:
 
 
 def _norm(v):
-    # complex-step safe (no abs)
-    return np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+    """Norms (..., 1) of (..., 3) vectors, complex-step safe (no abs)."""
+    return norm(v)[..., None]
 
 
 def _dot(a, b):
-    return np.sum(a * b, axis=-1, keepdims=True)
+    """Dot products (..., 1) of (..., 3) vectors."""
+    return dot(a, b)[..., None]
 
 
 def element_frames(xe):

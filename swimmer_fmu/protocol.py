@@ -41,25 +41,15 @@ def default_twist_periods(design):
 
 
 def nominal_step(params):
-    """The solver's nominal time step, s: period / steps_per_period.
-
-    A still field (frequency 0) has no period: its step is 2 pi tau / steps_per_period
-    with tau = 12 mu W L^2 / (G h^3) the fluid-elastic time, as in the solver.
-    """
-    p = params
-    if p.frequency > 0:
-        return 1.0 / (p.frequency * p.steps_per_period)
-    tau = 12 * p.viscosity * p.width * p.length**2 / (p.shear_modulus * p.thickness**3)
-    return 2 * math.pi * tau / p.steps_per_period
+    """The solver's nominal time step, s (:attr:`SwimmerParameters.nominal_step`)."""
+    return params.nominal_step
 
 
 def nominal_period(params):
-    """The period the protocol counts in, s: ``steps_per_period`` nominal steps.
-
-    Equal to ``Swimmer(params).period`` to the last bit (the step is computed first,
-    as the solver does), so that a stage of whole periods is a whole number of steps.
-    """
-    return nominal_step(params) * params.steps_per_period
+    """The period the protocol counts in, s: ``steps_per_period`` nominal steps
+    (:attr:`SwimmerParameters.nominal_period`, equal to ``Swimmer(params).period``), so
+    that a stage of whole periods is a whole number of steps."""
+    return params.nominal_period
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Integer, Real, String
 
 from . import __version__
-from .params import VARIABLE, VARIABLES, SwimmerParameters
+from .params import VARIABLE, VARIABLES, SwimmerParameters, check_direction, check_field
 
 __all__ = ["ChiralSwimmer", "INPUTS", "OUTPUTS", "PARAMETERS", "DEFAULT_EXPERIMENT"]
 
@@ -249,15 +249,16 @@ class ChiralSwimmer(Fmi2Slave):
             self.log(f"doStep refused at t = {t!r} s: {exc}; state unchanged",
                      Fmi2Status.error)
             return False
-        d = self._direction
-        if isinstance(d, bool) or d not in (-1, 0, 1):
-            self.log(f"doStep refused at t = {t!r} s: input direction must be -1, 0 or +1, "
-                     f"got {d!r}; state unchanged", Fmi2Status.error)
+        try:
+            d = check_direction(self._direction)
+        except ValueError as exc:
+            self.log(f"doStep refused at t = {t!r} s: input {exc}; state unchanged",
+                     Fmi2Status.error)
             return False
         self._step_start = sim.get_state()
         try:
             # land on the host's grid: end exactly at current_time + step_size
-            sim.advance(max(t + h - sim.time, 0.0), field=field, direction=int(d))
+            sim.advance(max(t + h - sim.time, 0.0), field=field, direction=d)
         except SwimmerConvergenceError as exc:
             sim.set_state(self._step_start)
             self._update_outputs()
@@ -352,10 +353,8 @@ def _snapshot_from_bytes(data):
 
 
 def _input_field(value):
+    """The input ``field`` as a float, T; ``ValueError`` naming it as the input."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"input field must be a finite number >= 0 (T), got {value!r}")
-    return v
+        return check_field(value)
+    except ValueError as exc:
+        raise ValueError(f"input {exc}") from None

@@ -98,7 +98,7 @@ def test_rejected_step_is_rolled_back_and_reported(fmu):
         sim.set_inputs(0.02, 2)
         with pytest.raises(FMUStepError) as exc:
             sim.do_step(h)
-        assert "input direction must be -1, 0 or +1, got 2" in str(exc.value)
+        assert "input direction must be the integer -1, 0 or +1, got 2" in str(exc.value)
         assert exc.value.time == pytest.approx(PERIOD) and sim.time == exc.value.time
         assert [r.step for r in sim.retries] == [h, h / 2, h / 4, h / 8]
         a = run_inputs(ref, 0.02, +1, PERIOD, h)

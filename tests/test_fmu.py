@@ -126,7 +126,7 @@ def test_fmu_validates_and_describes_every_variable(fmu, md):
     with zipfile.ZipFile(fmu) as z:
         names = z.namelist()
     assert not any("/tests/" in n or n.startswith("tests/") for n in names)
-    assert any(n.endswith("/solver.py") for n in names)      # the full solver is inside
+    assert any(n.endswith("/solver/swimmer.py") for n in names)      # the full solver is inside
     units = {u.name for u in md.unitDefinitions}
     for v in md.modelVariables:
         assert v.description, v.name
@@ -305,8 +305,8 @@ def test_two_instances_with_different_parameters_do_not_interfere(unzipped, md):
     (float("nan"), 1, "input field must be a finite number >= 0 (T), got nan"),
     (-0.1, 1, "input field must be a finite number >= 0 (T), got -0.1"),
     (float("inf"), 1, "input field must be a finite number >= 0 (T), got inf"),
-    (0.1, 2, "input direction must be -1, 0 or +1, got 2"),
-    (0.1, -7, "input direction must be -1, 0 or +1, got -7"),
+    (0.1, 2, "input direction must be the integer -1, 0 or +1, got 2"),
+    (0.1, -7, "input direction must be the integer -1, 0 or +1, got -7"),
 ])
 def test_bad_inputs_are_discarded_with_a_log_line_and_the_instance_goes_on(
         unzipped, md, field, direction, text):

@@ -132,8 +132,8 @@ def test_ensure_fmu_builds_when_missing_or_stale(tmp_path):
     from controllers.fmu import FMUBuildError, ensure_fmu, needs_build
 
     root = tmp_path / "repo"
-    (root / "swimmer_fmu").mkdir(parents=True)
-    src = root / "swimmer_fmu" / "solver.py"
+    (root / "swimmer_fmu" / "solver").mkdir(parents=True)
+    src = root / "swimmer_fmu" / "solver" / "swimmer.py"     # a source in a subpackage
     src.write_text("# source\n")
     (root / "build_fmu.py").write_text(
         "import sys, pathlib\n"

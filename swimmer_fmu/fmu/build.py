@@ -27,10 +27,10 @@ PACKAGE = Path(__file__).resolve().parents[1]
 
 #: Top-level modules (``name.py``) and subpackages (``name/``) of the package that the
 #: FMU does not import: the command lines, the studies and their shared run protocol,
-#: progress bar, file helpers and plotting, the resistive-force estimates, and this
-#: builder. Everything else is copied, subpackages included.
+#: progress bar and plotting, the resistive-force and strip-torsion closed forms, and
+#: this builder. Everything else is copied, subpackages included.
 BUNDLE_EXCLUDE = frozenset({"__main__", "cli", "sweep", "paper", "fmu", "plotting",
-                            "protocol", "_progress", "_files", "rft"})
+                            "protocol", "_progress", "rft", "strip"})
 
 # The FMU's entry module. pythonfmu 0.7.0's C wrapper (findClass) drops one reference
 # to this module's namespace on every fmi2Instantiate that it never took (a Py_DECREF

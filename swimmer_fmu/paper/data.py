@@ -16,6 +16,7 @@ import os
 from dataclasses import dataclass, field as dc_field
 
 from .. import sweep as _sweep
+from .._files import atomic_write_text
 from .drawing import draw
 from .figures import FIGURES
 
@@ -171,7 +172,7 @@ def _write_csv(data, path):
                 w.writerow([panel.title, s.label, panel.xlabel, repr(float(x)), panel.ylabel,
                             repr(float(y)), k, "" if f is None else str(f),
                             "" if b is None else str(b), "" if t is None else repr(float(t))])
-    _sweep._atomic_write(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 def make_figure(name, quick=False, out="paper", **kw):

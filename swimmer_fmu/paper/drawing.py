@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import textwrap
 
+from .._files import atomic_save
 from .figures import settings_text
 
 # points whose film axis ends more than this off the x-axis (deg) are boxed in the figures
@@ -35,7 +36,7 @@ def draw(data, path):
     mesh = f" [{mode}{settings}]" if settings else ""
     fig.suptitle(textwrap.fill(f"Fig. {data.name}: {data.title}{mesh}", int(12 * width)),
                  fontsize=10)
-    fig.savefig(path, dpi=110)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
 
 
 def _draw_panel(ax, panel, data):

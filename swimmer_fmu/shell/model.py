@@ -220,7 +220,6 @@ class ShellModel:
                           shape=(self.n_dofs, self.n_dofs))
         return f, K, fabs
 
-    _assemble = assemble      # the name the coupled solver calls
 
     def solve_linear(self, fixed, loads):
         """Geometrically linear solution ``K0 d = f`` about the reference state.

@@ -22,16 +22,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import magnetics
+from .._vec import skew
 from ..shell import rotation_update
-from ..stokes import single_layer_matrix
+from ..stokes import drag_matrix_from, single_layer_matrix
 from .options import SolverOptions
 
 __all__ = ["StepProblem", "drag_matrix", "rigid_rotation"]
-
-
-def _skew(v):
-    """Skew matrix (3, 3) of v (3,): ``_skew(a) @ b = a x b``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def drag_matrix(model, X, timings):
@@ -40,8 +36,7 @@ def drag_matrix(model, X, timings):
     t0 = _time.perf_counter()
     G = single_layer_matrix(X, model.triangles, model.params.viscosity)
     t1 = _time.perf_counter()
-    lu = sla.lu_factor(G, overwrite_a=True, check_finite=False)
-    D = sla.lu_solve(lu, model.mt, trans=1, check_finite=False).T
+    D = drag_matrix_from(G, model.mt)
     timings["fluid_assembly"] += t1 - t0
     timings["fluid_factorization"] += _time.perf_counter() - t1
     return D
@@ -171,7 +166,7 @@ class StepProblem:
         """
         m = self.model
         t0 = _time.perf_counter()
-        _, K, f_abs = m.shell._assemble(X, Q, True)
+        _, K, f_abs = m.shell.assemble(X, Q, True)
         t1 = _time.perf_counter()
         A, Km = self.translation_block(X, extra)
         if vel is None:
@@ -206,7 +201,7 @@ class StepProblem:
         A = D * (1.0 / self.dt + extra)
         if self.spin[0] != 0.0:
             n3 = D.shape[0]
-            A += (D.reshape(n3, -1, 3) @ _skew(self.spin)).reshape(n3, n3)
+            A += (D.reshape(n3, -1, 3) @ skew(self.spin)).reshape(n3, n3)
         Km = magnetics.magnetic_stiffness(X, m.mag_tri, m.mag_m, self.B_vec)
         np.subtract.at(A.reshape(-1), m.mag_flat, Km.ravel())
         return A, Km

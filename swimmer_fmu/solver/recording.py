@@ -8,11 +8,13 @@ that stopped early.
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
 from dataclasses import dataclass, field as dc_field
 
 import numpy as np
+
+from .._files import atomic_write_text
 
 __all__ = ["SimulationResult", "Recorder"]
 
@@ -61,18 +63,12 @@ class SimulationResult:
                 "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
         data = np.column_stack([self.t, self.centroid, self.velocity, self.field,
                                 self.theta_max, self.phase_lag])
-        tmp = f"{path}.{os.getpid()}.tmp"
-        try:
-            with open(tmp, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(cols)
-                for row in data:
-                    w.writerow([repr(float(v)) for v in row])
-            os.replace(tmp, path)   # atomic: a reader never sees half a file
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(cols)
+        for row in data:
+            w.writerow([repr(float(v)) for v in row])
+        atomic_write_text(path, buf.getvalue())   # a reader never sees half a file
 
 
 class Recorder:

@@ -70,9 +70,8 @@ def _simulate(sim, protocol):
 
     p = sim.params
     period = nominal_period(p)
-    x_ref = sim.mesh.nodes[:, 0]
-    ends = (np.flatnonzero(x_ref <= 1e-12 * p.length),
-            np.flatnonzero(x_ref >= p.length * (1 - 1e-12)))
+    tags = sim.mesh.node_tags
+    ends = (np.flatnonzero(tags["end_x_min"]), np.flatnonzero(tags["end_x_max"]))
     history, static, tilts = [], {}, []
 
     def on_step(s, stage):
