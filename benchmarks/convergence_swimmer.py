@@ -60,7 +60,7 @@ as the cells shrink: on bidirectional 28x16 Newton stalls at 1.2-2e-8 and the fi
 step fails after 20 halvings, on unidirectional 10x16 at 1-3e-7. Where both converge
 U* moves by at most 7e-8 (1e-8 -> 1e-7) and 4e-7 (1e-7 -> 1e-6) relative.
 
-Measured (README "Validation", docs/performance.md): bidirectional grid order ~2 in ny
+Measured (docs/validation.md, docs/performance.md): bidirectional grid order ~2 in ny
 on every column and ~2 along nx for the limits in ny, limit U* = -0.2919 (default
 cosine 20x4 4.9 % off), 10 min; unidirectional (``--cycles 5``) limit -0.1521 (20x4
 13.1 % off), 19 min.

@@ -307,7 +307,7 @@ class SwimmerParameters:
     Parameters
     ----------
     design : {'bidirectional', 'unidirectional'}
-        Magnetic layout (README): one magnetic end magnetized +y, or two
+        Magnetic layout (docs/method.md): one magnetic end magnetized +y, or two
         ends magnetized +y (x in [0, L0]) and -y (x in [L - L0, L]).
     length, width, thickness : float
         Film length L (along x), width W (along y), thickness h (along z), m (> 0).

@@ -519,7 +519,7 @@ def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
 # ------------------------------------------------------------------------ C host
 
 def _python_runtime_env():
-    """The environment the README tells a C host to use (libpython preloaded, the
+    """The environment docs/fmu.md tells a C host to use (libpython preloaded, the
     environment's site-packages on PYTHONPATH)."""
     import os
     import site
@@ -573,7 +573,7 @@ _EXIT_ABORT = (
     "exit handlers (glibc 'free(): corrupted unsorted chunks' in libgfortran's "
     "close_units, exit status -6) after all its work; reproduced with a trivial pythonfmu "
     "FMU that only imports scipy.linalg. Hosts can leave with _exit() after "
-    "fmi2FreeInstance (see the README). With numba loaded in the host (the compiled "
+    "fmi2FreeInstance (see docs/fmu.md). With numba loaded in the host (the compiled "
     "quadrature, a dependency) the abort did not occur in any run: 5 of 5 clean exits, "
     "and 1 of 1 abort with the compiled rule switched off; not understood, so no fix is "
     "claimed")

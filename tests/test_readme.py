@@ -67,10 +67,13 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     assert np.degrees(np.max(np.abs(theta))) > 170
 
 
-def test_readme_fmu_variable_table_is_the_generated_one():
-    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--variables"],
+@pytest.mark.parametrize("which,page", [("io", README), ("all", ROOT / "docs" / "fmu.md")])
+def test_fmu_variable_tables_are_the_generated_ones(which, page):
+    """The README's inputs and outputs and docs/fmu.md's full table are the builder's."""
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--variables", which],
                        capture_output=True, text=True, timeout=120, check=True)
-    assert r.stdout.strip() in README.read_text()
+    assert r.stdout.count("\n") > 10
+    assert r.stdout.strip() in page.read_text()
 
 
 def test_readme_fmu_example_runs(tmp_path, monkeypatch, fmu):

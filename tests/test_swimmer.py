@@ -513,7 +513,7 @@ def test_mesh_convergence_unidirectional():
     """Cosine meshes 10x2, 20x4, 40x8 (about 70 s). Measured: U* = -0.22429,
     -0.17199, -0.15730, order 1.83, limit -0.15156 (20x4 is 13.5 % off). The width
     error dominates this sequence, so it looks asymptotic; the tensor-grid limit
-    (README, ``convergence_swimmer.py --family grid``) is -0.1521, 0.3 % away."""
+    (docs/validation.md, ``convergence_swimmer.py --family grid``) is -0.1521, 0.3 % away."""
     us, order = _mesh_study(lambda nx, ny: uni(10.0, 10.0, nx=nx, ny=ny), 0)
     assert 1.0 < order < 3.0, (us, order)
     limit = us[2] + (us[2] - us[1]) / (2**order - 1)

@@ -27,9 +27,10 @@ def add_build_arguments(parser, default_out, default_text):
     parser.add_argument("--out", default=str(default_out), metavar="PATH",
                         help=f"where to write the FMU (path ending in .fmu; default "
                              f"{default_text})")
-    parser.add_argument("--variables", action="store_true",
+    parser.add_argument("--variables", nargs="?", const="all", choices=("all", "io"),
                         help="print the FMU's variables as a Markdown table and exit (builds "
-                             "nothing)")
+                             "nothing): all of them (the default), or io for the inputs and "
+                             "outputs only")
 
 
 def run_build(args, parser, name="swimmer_fmu.fmu", stdout=None, stderr=None):
@@ -44,7 +45,7 @@ def run_build(args, parser, name="swimmer_fmu.fmu", stdout=None, stderr=None):
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
     if args.variables:
-        stdout.write(variables_markdown())
+        stdout.write(variables_markdown(parameters=args.variables == "all"))
         return 0
     if not args.out.endswith(".fmu"):
         parser.error(f"argument --out: the FMU file name must end in .fmu, got {args.out!r}")

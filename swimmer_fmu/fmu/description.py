@@ -59,8 +59,9 @@ def variable_tables():
     return units, starts, bounds
 
 
-def variables_markdown():
-    """The FMU's variables as a Markdown table (the README's table is this text)."""
+def variables_markdown(parameters=True):
+    """The FMU's variables as a Markdown table: inputs, outputs and, if ``parameters``,
+    the parameters (the README's and docs/fmu.md's tables are this text)."""
 
     def fmt(value):
         return f"{value:.6g}" if isinstance(value, float) else str(value)
@@ -72,7 +73,7 @@ def variables_markdown():
         rows.append(f"| `{name}` | input | {kind[k]} | {unit or '-'} | {fmt(start)} | {text} |")
     for name, unit, text in OUTPUTS:
         rows.append(f"| `{name}` | output | Real | {unit or '-'} | | {text} |")
-    for v in PARAMETERS:
+    for v in PARAMETERS if parameters else ():
         unit = "-" if v.unit in ("", "1") else v.unit
         rows.append(f"| `{v.name}` | parameter | {kind[v.kind]} | {unit} | {fmt(v.default)} "
                     f"| {v.description} ({v.range_text}) |")
