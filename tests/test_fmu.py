@@ -490,6 +490,12 @@ mods = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
 print(json.dumps({"vx": res["velocity.x"].tolist(), "theta": res["theta_max"].tolist(),
                   "modules": mods, "swimmer_fmu": [n for n in sys.modules
                                                    if n.split(".")[0] == "swimmer_fmu"]}))
+sys.stdout.flush()
+# leave without the exit handlers: this test is about what the bundle holds, and the
+# known abort in them (_EXIT_ABORT; seen here once in four runs, "corrupted
+# double-linked list") is guarded by test_a_c_host_exits_cleanly_through_exit_handlers
+import os
+os._exit(0)
 """
 
 

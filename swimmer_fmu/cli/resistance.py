@@ -106,34 +106,6 @@ def _refinement_study(levels):
     return out
 
 
-_DIAG_NAMES = ["R_xx", "R_yy", "R_zz", "zeta", "R_rot_yy", "R_rot_zz"]
-
-
-def _refinement_study(levels):
-    """Observed order and Richardson estimate of each drag from the last three meshes.
-
-    ``levels`` are (nx, ny, nodes, diag(R)) on meshes refined by 2 each time.
-    With errors ``e h^p`` and mesh ratio 2: ``r = (b - a) / (c - b) = 2^p`` and the
-    limit is ``c + (c - b) / (r - 1)``. Returns a list of dicts per diagonal entry
-    (empty with fewer than 3 levels; nan where the sequence is not monotone).
-    """
-    import numpy as np
-
-    if len(levels) < 3:
-        return []
-    a, b, c = (np.asarray(lv[3], float) for lv in levels[-3:])
-    out = []
-    for i, name in enumerate(_DIAG_NAMES):
-        d1, d2 = b[i] - a[i], c[i] - b[i]
-        if d1 == 0 or d2 == 0 or d1 / d2 <= 1:
-            out.append({"name": name, "order": math.nan, "extrapolated": math.nan})
-            continue
-        ratio = d1 / d2
-        out.append({"name": name, "order": math.log2(ratio),
-                    "extrapolated": c[i] + d2 / (ratio - 1)})
-    return out
-
-
 def _check_options(args, parser):
     for opt, v in (("--length", args.length), ("--width", args.width),
                    ("--viscosity", args.viscosity)):
