@@ -13,23 +13,29 @@ source; the builder, :mod:`swimmer_fmu.fmu`, writes their units into
   its own name except ``field``, whose role the input of that name takes (its start
   value is the parameter's default).
 
-Error handling. pythonfmu 0.7.0 turns any Python exception that escapes a slave
-method into ``fmi2Fatal`` and frees the instance, and it can report no status other
-than OK from any call but ``fmi2DoStep`` (a ``False`` from :meth:`do_step` becomes
-``fmi2Discard``). So nothing here raises:
+Error handling (the statuses and the reasons for them: docs/fmu.md, "Statuses and
+errors"). pythonfmu 0.7.0 ignores what the slave methods return except
+:meth:`do_step` (``False`` becomes ``fmi2Discard``), turns a Python exception that
+escapes a method into ``fmi2Fatal``, and forwards log messages to the host only with
+debug logging on. So:
 
+* bad parameters (or a bad start value of ``field``, or a mesh that does not fit in
+  memory) raise from :meth:`exit_initialization_mode`: the host gets ``fmi2Fatal``,
+  the only non-OK status that call can return, and the reason in the exception
+  text, which the wrapper logs; the reason also goes to ``sys.stderr``, once,
+  because the host's logger may be off;
 * a bad input (NaN or negative field, direction outside {-1, 0, 1}), a bad step
-  size, a solver failure after its step cuts, or any unexpected error in a step is
-  logged (status ``error`` or ``discard``, with the reason) and the step returns
-  ``fmi2Discard`` with the instance back at the start of the step, so the host may
-  retry with a smaller step or restore a saved FMU state and go on;
-* bad parameters are reported when initialization ends (logged with status
-  ``error``, naming the value and what is allowed); every later ``fmi2DoStep`` then
-  returns ``fmi2Discard`` with the same reason;
+  size, a step from behind the instance's time, a solver failure after its step
+  cuts, or any unexpected error in a step is logged with status ``discard`` and the
+  step returns ``fmi2Discard`` with the instance back at the start of the step, so
+  the host may retry with a smaller step or restore a saved FMU state and go on;
+* a step that starts ahead of the instance's time (hosts that advance their clock
+  after a Discard) integrates the gap with the current inputs and is logged with
+  status ``warning``;
 * a refused ``fmi2SetFMUstate`` (a state of another model or corrupt bytes) is
-  logged, the instance keeps its state, and the next ``fmi2DoStep`` returns
-  ``fmi2Discard`` until a valid state is set, so that the host cannot go on
-  unknowingly from the wrong state.
+  logged with status ``warning`` (the call returns OK), the instance keeps its
+  state, and the next ``fmi2DoStep`` returns ``fmi2Discard`` until a valid state is
+  set, so that the host cannot go on unknowingly from the wrong state.
 
 FMU state: the whole solver state (:class:`~swimmer_fmu.solver.SwimmerState`,
 copied), the inputs and the outputs; serialized exactly (binary64, no pickle).
@@ -40,8 +46,10 @@ pythonfmu import this module to read the variables, which needs only the tables.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import sys
 from dataclasses import dataclass
 
 from pythonfmu import Fmi2Slave
@@ -52,7 +60,8 @@ from pythonfmu.variables import Integer, Real, String
 from . import __version__
 from .params import VARIABLE, VARIABLES, SwimmerParameters, check_direction, check_field
 
-__all__ = ["ChiralSwimmer", "INPUTS", "OUTPUTS", "PARAMETERS", "DEFAULT_EXPERIMENT"]
+__all__ = ["ChiralSwimmer", "FMUInitializationError", "INPUTS", "OUTPUTS", "PARAMETERS",
+           "DEFAULT_EXPERIMENT"]
 
 #: Inputs: (name, kind, unit, start, description).
 INPUTS = (
@@ -111,6 +120,11 @@ class _Snapshot:
 _MAGIC = b"ChiralSwimmer FMU state 1\n"
 
 
+class FMUInitializationError(RuntimeError):
+    """Raised by :meth:`ChiralSwimmer.exit_initialization_mode` to refuse the
+    parameters; the wrapper makes it ``fmi2Fatal`` and logs its text."""
+
+
 class ChiralSwimmer(Fmi2Slave):
     """FMI 2.0 co-simulation slave around :class:`~swimmer_fmu.solver.Swimmer`."""
 
@@ -164,8 +178,9 @@ class ChiralSwimmer(Fmi2Slave):
 
     def _set_parameter(self, name, value):
         if self._initialized:
+            # the call returns OK (pythonfmu cannot say otherwise): a warning, not an error
             self.log(f"parameter {name} cannot change after initialization (it is fixed); "
-                     f"{value!r} ignored, it stays {self._par[name]!r}", Fmi2Status.error)
+                     f"{value!r} ignored, it stays {self._par[name]!r}", Fmi2Status.warning)
             return
         self._par[name] = value
 
@@ -175,50 +190,68 @@ class ChiralSwimmer(Fmi2Slave):
     # ------------------------------------------------------------------ lifecycle
     def exit_initialization_mode(self):
         try:
-            self._initialize()
-        except Exception as exc:  # never escape: refuse the steps instead
+            self._init_refusal = self._initialize()
+        except Exception as exc:
             self._init_refusal = f"initialization failed: {type(exc).__name__}: {exc}"
-            self.log(self._init_refusal, Fmi2Status.error)
         self._initialized = True
+        if self._init_refusal:
+            self._refuse_initialization(self._init_refusal)
+
+    def _refuse_initialization(self, reason):
+        # The host's logger may be off (pythonfmu forwards nothing then), so the
+        # reason also goes to stderr; this runs once per instance, as initialization does.
+        text = f"ChiralSwimmer instance {self.instance_name!r}: {reason}"
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:  # no usable stderr (e.g. a windowed host): the log remains
+            pass
+        # The wrapper drains the log queue while the exception is pending, which
+        # loses the exception's text ("unknown error"): what is queued goes into it.
+        pending = [m.msg for m in self.log_queue]
+        self.log_queue.clear()
+        _offset_wrapper_release(self)
+        raise FMUInitializationError("; ".join(pending + [reason]))
 
     def _initialize(self):
+        """Build the solver; returns why the parameters are refused, or ""."""
         from .solver import Swimmer
 
         try:
             field = _input_field(self._field)
             params = SwimmerParameters(field=field, **self._par)
         except (TypeError, ValueError) as exc:
-            self._init_refusal = f"parameters refused: {exc}"
-            self.log(self._init_refusal, Fmi2Status.error)
-            return
+            return f"parameters refused: {exc}"
         try:
             self._sim = Swimmer(params)
         except MemoryError as exc:
-            self._init_refusal = f"parameters refused: the mesh does not fit in memory ({exc})"
-            self.log(self._init_refusal, Fmi2Status.error)
-            return
+            return f"parameters refused: the mesh does not fit in memory ({exc})"
         self._params = params
         self._update_outputs()
         self.log(f"ChiralSwimmer {__version__}: {params.design}, Fn = "
                  f"{params.fluid_number:.4g}, Mn = {params.magnetic_number:.4g} at the start "
                  f"field, mesh {params.nx} x {params.ny} {params.mesh_grading}, "
                  f"{params.steps_per_period} steps per period", Fmi2Status.ok, "logAll")
+        return ""
 
     def do_step(self, current_time, step_size):
         try:
             return self._do_step(current_time, step_size)
         except Exception as exc:  # a bug must not kill the host: discard the step
-            self.log(f"doStep at t = {current_time!r} s failed unexpectedly: "
-                     f"{type(exc).__name__}: {exc}; the instance is back at t = "
-                     f"{self._sim.time if self._sim else 0.0!r} s", Fmi2Status.error)
             if self._sim is not None and self._step_start is not None:
                 self._sim.set_state(self._step_start)
                 self._update_outputs()
+            self.log(f"doStep at t = {current_time!r} s failed unexpectedly: "
+                     f"{type(exc).__name__}: {exc}; the instance is back at t = "
+                     f"{self._sim.time if self._sim else 0.0!r} s", Fmi2Status.discard)
             return False
 
     # the state at the start of the current step; a class default so that do_step's
     # handler can tell whether _do_step got as far as saving it
     _step_start = None
+
+    def _refuse(self, text):
+        self.log(text, Fmi2Status.discard)
+        return False
 
     def _do_step(self, current_time, step_size):
         from .solver import SwimmerConvergenceError
@@ -226,47 +259,51 @@ class ChiralSwimmer(Fmi2Slave):
         self._step_start = None
         refusal = self._init_refusal or self._state_refusal
         if refusal:
-            self.log(f"doStep refused: {refusal}", Fmi2Status.error)
-            return False
+            return self._refuse(f"doStep refused: {refusal}")
         if self._sim is None:
-            self.log("doStep refused: the instance is not initialized", Fmi2Status.error)
-            return False
+            return self._refuse("doStep refused: the instance is not initialized")
         sim = self._sim
         h = float(step_size)
         if not (math.isfinite(h) and h >= 0):
-            self.log(f"doStep refused: communication step size must be a finite number "
-                     f">= 0 (s), got {step_size!r}", Fmi2Status.error)
-            return False
+            return self._refuse(f"doStep refused: communication step size must be a finite "
+                                f"number >= 0 (s), got {step_size!r}")
         t = float(current_time)
-        if not math.isfinite(t) or abs(t - sim.time) > 1e-9 * max(h, abs(t), 1e-300):
-            self.log(f"doStep refused: current communication point {current_time!r} s is "
-                     f"not the instance's time {sim.time!r} s (restore a saved FMU state "
-                     "to go back)", Fmi2Status.error)
-            return False
+        start = sim.time
+        tol = 1e-9 * max(h, abs(t), 1e-300)
+        if not math.isfinite(t) or t < start - tol:
+            return self._refuse(f"doStep refused: current communication point "
+                                f"{current_time!r} s is behind the instance's time "
+                                f"{start!r} s (restore a saved FMU state to go back)")
+        ahead = t - start > tol
         try:
             field = _input_field(self._field)
+            d = _input_direction(self._direction)
         except ValueError as exc:
-            self.log(f"doStep refused at t = {t!r} s: {exc}; state unchanged",
-                     Fmi2Status.error)
-            return False
-        try:
-            d = check_direction(self._direction)
-        except ValueError as exc:
-            self.log(f"doStep refused at t = {t!r} s: input {exc}; state unchanged",
-                     Fmi2Status.error)
-            return False
+            lag = (f"; the instance stays at t = {start!r} s, the next step with valid "
+                   "inputs integrates up to it" if ahead else "")
+            return self._refuse(f"doStep refused at t = {t!r} s: {exc}; state "
+                                f"unchanged{lag}")
         self._step_start = sim.get_state()
         try:
             # land on the host's grid: end exactly at current_time + step_size
-            sim.advance(max(t + h - sim.time, 0.0), field=field, direction=d)
+            sim.advance(max(t + h - start, 0.0), field=field, direction=d)
         except SwimmerConvergenceError as exc:
             sim.set_state(self._step_start)
             self._update_outputs()
-            self.log(f"doStep discarded from t = {t!r} s over {h!r} s: {exc}. The instance "
-                     f"is back at t = {t!r} s: retry with a smaller communication step or "
-                     "restore a saved FMU state", Fmi2Status.discard)
-            return False
+            return self._refuse(
+                f"doStep discarded from t = {start!r} s to {t + h!r} s: {exc}. The "
+                f"instance is back at t = {start!r} s: retry with a smaller communication "
+                "step or restore a saved FMU state")
         self._update_outputs()
+        if ahead:
+            # Hosts such as Ecos and OMSimulator advance their clock after a
+            # discarded step instead of retrying it; refusing from then on would
+            # freeze the instance for good.
+            self.log(f"doStep from t = {t!r} s, ahead of the instance's time {start!r} s "
+                     f"(a host that went on after a discarded step): the gap from "
+                     f"{start!r} s to {t!r} s was integrated with the current inputs "
+                     f"(field {field!r} T, direction {d:+d}), the instance is at "
+                     f"t = {sim.time!r} s", Fmi2Status.warning)
         return True
 
     def terminate(self):
@@ -293,7 +330,9 @@ class ChiralSwimmer(Fmi2Slave):
             self._state_refusal = (f"the last fmi2SetFMUstate was refused "
                                    f"({type(exc).__name__}: {exc}); set a valid FMU state "
                                    "to go on")
-            self.log(self._state_refusal, Fmi2Status.error)
+            # the call returns OK (pythonfmu cannot say otherwise); the next doStep
+            # returns fmi2Discard with this reason
+            self.log(self._state_refusal, Fmi2Status.warning)
 
     def _restore(self, state):
         if not isinstance(state, _Snapshot):
@@ -352,9 +391,37 @@ def _snapshot_from_bytes(data):
                      dict(head["parameters"]), str(head.get("error", "")))
 
 
+def _offset_wrapper_release(slave):
+    """Add one reference to the objects pythonfmu 0.7.0 releases twice after an
+    exception (``handle_py_exception`` calls ``cleanPyObject``, and
+    ``fmi2FreeInstance`` calls it again: the instance, its log queue and its class).
+
+    Without it, a host that frees the instance after the failure (libcosim, Ecos,
+    OMSimulator, controllers/runner.py) drops these objects below their true reference
+    counts. If a later wrapper releases them once only, the price is one leaked
+    instance per failed initialization, not a crash.
+    """
+    try:
+        incref = ctypes.pythonapi.Py_IncRef
+    except (AttributeError, OSError):  # no C API in reach: nothing safer to do
+        return
+    incref.argtypes = [ctypes.py_object]
+    incref.restype = None
+    for obj in (slave, slave.log_queue, type(slave)):
+        incref(obj)
+
+
 def _input_field(value):
     """The input ``field`` as a float, T; ``ValueError`` naming it as the input."""
     try:
         return check_field(value)
+    except ValueError as exc:
+        raise ValueError(f"input {exc}") from None
+
+
+def _input_direction(value):
+    """The input ``direction`` as -1, 0 or 1; ``ValueError`` naming it as the input."""
+    try:
+        return check_direction(value)
     except ValueError as exc:
         raise ValueError(f"input {exc}") from None

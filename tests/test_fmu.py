@@ -2,6 +2,7 @@
 fmpy (Python) and libcosim (C++, through libcosimpy). Coarse meshes keep it short."""
 
 import ctypes
+import gc
 import importlib.util
 import json
 import math
@@ -317,7 +318,9 @@ def test_bad_inputs_are_discarded_with_a_log_line_and_the_instance_goes_on(
         with pytest.raises(FMICallException) as err:
             host.step(0.0025, field=field, direction=direction)
         assert err.value.status == 2
-        assert any(s == 3 and text in m for s, m in host.logs), host.logs
+        # logged with the status returned (Discard), never as an error
+        assert any(s == 2 and text in m for s, m in host.logs), host.logs
+        assert not [(s, m) for s, m in host.logs if s >= 3], host.logs
         np.testing.assert_array_equal(host.get(), before)
         host.step(0.0025, field=0.1, direction=1)       # good inputs again: it goes on
         assert host.t == pytest.approx(0.005)
@@ -325,13 +328,57 @@ def test_bad_inputs_are_discarded_with_a_log_line_and_the_instance_goes_on(
         host.close()
 
 
-def test_a_step_from_the_wrong_time_is_refused(unzipped, md):
-    host = Host(unzipped, md, SMALL, "wrong-time")
+def test_a_step_from_behind_the_instance_time_is_refused(unzipped, md):
+    host = Host(unzipped, md, SMALL, "behind")
     try:
-        host.t = 0.5
-        with pytest.raises(FMICallException):
+        host.step(0.0025)
+        host.step(0.0025)
+        before = host.get()
+        host.t = 0.0025                      # back by one step, without a state restore
+        with pytest.raises(FMICallException) as err:
             host.step(0.0025)
-        assert any("is not the instance's time" in m for _, m in host.logs)
+        assert err.value.status == 2
+        assert any(s == 2 and "0.0025 s is behind the instance's time 0.005 s" in m
+                   for s, m in host.logs), host.logs
+        assert not [(s, m) for s, m in host.logs if s >= 3], host.logs
+        np.testing.assert_array_equal(host.get(), before)
+    finally:
+        host.close()
+
+
+def test_a_host_that_goes_on_after_a_discard_sees_the_film_move_again(unzipped, md):
+    """As Ecos and OMSimulator do: after fmi2Discard the host advances its clock
+    anyway. The instance integrates the gap once the inputs are valid, warns, and
+    ends where a run that was never interrupted ends."""
+    h = 0.0025
+    host = Host(unzipped, md, SMALL, "ecos-like")
+    try:
+        host.step(h, field=0.1, direction=1)
+        x0 = host.get()[0]
+        for _ in range(2):                   # NaN input: discarded, the clock goes on
+            with pytest.raises(FMICallException) as err:
+                host.step(h, field=float("nan"))
+            assert err.value.status == 2
+            assert host.get()[0] == x0
+            host.t += h                      # Host.step advances only on success
+        assert any(s == 2 and "got nan" in m and "the instance stays at t = 0.0025 s" in m
+                   for s, m in host.logs), host.logs
+        t3 = host.t
+        host.step(h, field=0.1)              # valid again, from t = 3h
+        got = host.get()
+        assert got[0] != x0                  # the film moves again
+        assert any(s == 1 and f"doStep from t = {t3!r} s, ahead of the instance's time "
+                   f"0.0025 s" in m and f"the gap from 0.0025 s to {t3!r} s was integrated"
+                   in m for s, m in host.logs), host.logs
+        assert not [(s, m) for s, m in host.logs if s >= 3], host.logs
+        host.step(h)                         # and goes on on the host's grid
+        sim = Swimmer(SwimmerParameters(**SMALL))
+        sim.advance(h, direction=1)
+        sim.advance(t3 + h - sim.time, direction=1)     # the gap and the step at once
+        ref = _direct_outputs(sim)
+        sim.advance(host.t - sim.time, direction=1)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-22)
+        np.testing.assert_allclose(host.get(), _direct_outputs(sim), rtol=1e-12, atol=1e-22)
     finally:
         host.close()
 
@@ -345,28 +392,99 @@ def test_a_step_from_the_wrong_time_is_refused(unzipped, md):
     ("field", float("nan"), "input field must be a finite number >= 0 (T), got nan"),
 ])
 def test_bad_parameters_are_refused_at_initialization_naming_the_value(
-        unzipped, md, name, value, text):
-    host = Host(unzipped, md, dict(SMALL, **{name: value}), "bad-parameter")
+        unzipped, md, name, value, text, capfd):
+    host = Host(unzipped, md, dict(SMALL, **{name: value}), "bad-parameter", init=False)
     try:
-        assert any(s == 3 and "parameters refused" in m and text in m
-                   for s, m in host.logs), host.logs
         with pytest.raises(FMICallException) as err:
-            host.step(0.0025)
-        assert err.value.status == 2
-        assert any("doStep refused: parameters refused" in m for _, m in host.logs)
+            host.fmu.exitInitializationMode()
+        # pythonfmu 0.7.0 can return no other non-OK status from this call
+        assert err.value.status == 4
+        assert any(s == 4 and "parameters refused: " + text in m
+                   for s, m in host.logs), host.logs
+        assert "unknown error" not in str(host.logs)
+        err_out = capfd.readouterr().err
+        assert err_out.count("parameters refused") == 1, err_out
+        assert f"ChiralSwimmer instance 'bad-parameter': parameters refused: {text}" in err_out
     finally:
-        host.close()
+        host.close()                 # terminate and free after fmi2Fatal, as hosts do
 
 
 def test_a_mesh_that_cannot_fit_is_refused_at_initialization(unzipped, md):
-    host = Host(unzipped, md, dict(SMALL, nx=2000, ny=400), "huge")
+    host = Host(unzipped, md, dict(SMALL, nx=2000, ny=400), "huge", init=False)
     try:
-        assert any(s == 3 and "does not fit in memory" in m and "available" in m
+        with pytest.raises(FMICallException) as err:
+            host.fmu.exitInitializationMode()
+        assert err.value.status == 4
+        assert any(s == 4 and "does not fit in memory" in m and "available" in m
                    for s, m in host.logs), host.logs
-        with pytest.raises(FMICallException):
-            host.step(0.0025)
     finally:
         host.close()
+
+
+@pytest.mark.parametrize("start, text", [
+    ({"field": -0.01}, "input field must be a finite number >= 0 (T), got -0.01"),
+    ({"nx": -3}, "nx must be an integer >= 1, got -3"),
+    ({"length": -1.0}, "length must be in [1e-09, 1], got -1.0"),
+])
+def test_simulate_fmu_raises_on_a_bad_start_value_and_says_why(fmu, capfd, start, text):
+    """What a user of the README's snippet meets: no debug logging, the reason on
+    stderr (pythonfmu forwards nothing to the host's logger then)."""
+    with pytest.raises(FMICallException, match=r"fmi2ExitInitializationMode failed with "
+                                               r"status 4 \(fatal\)"):
+        simulate_fmu(str(fmu), start_values=dict(SMALL, **start), stop_time=0.01,
+                     step_size=0.0025, output_interval=0.0025)
+    err = capfd.readouterr().err
+    assert f"parameters refused: {text}" in err, err
+    assert err.count("parameters refused") == 1, err
+
+
+def _instance(cls, name):
+    [inst] = [o for o in gc.get_objects() if type(o) is cls and o.instance_name == name]
+    return inst
+
+
+def test_freeing_an_instance_after_a_failed_initialization_releases_it_once(unzipped, md):
+    """pythonfmu 0.7.0 releases the instance, its log queue and its class when the
+    exception escapes, and again in fmi2FreeInstance. The slave offsets the first
+    release: the wrapper's references are released once over both, as for an
+    instance that initialized, and the process goes on."""
+    def cycle(name, params):
+        host = Host(unzipped, md, params, name, init=False)
+        inst = _instance(cls, name)
+        counts = [(sys.getrefcount(inst), sys.getrefcount(inst.log_queue))]
+        try:
+            host.fmu.exitInitializationMode()
+        except FMICallException as exc:
+            assert exc.status == 4
+        counts.append((sys.getrefcount(inst), sys.getrefcount(inst.log_queue)))
+        host.close()
+        counts.append((sys.getrefcount(inst), sys.getrefcount(inst.log_queue)))
+        del inst
+        gc.collect()
+        assert not [o for o in gc.get_objects() if type(o) is cls and o.instance_name == name]
+        return counts
+
+    first = Host(unzipped, md, SMALL, "first")          # imports the bundled slave
+    [cls] = {type(o) for o in gc.get_objects() if type(o).__name__ == "ChiralSwimmer"
+             and type(o).__module__.startswith("chiral_swimmer_v")}
+    first.close()
+    gc.collect()
+    c0 = sys.getrefcount(cls)
+    good = cycle("good", SMALL)
+    c1 = sys.getrefcount(cls)
+    failed = cycle("failed", dict(SMALL, nx=-3))
+    c2 = sys.getrefcount(cls)
+    (i0, q0), (i1, q1), (i2, q2) = failed
+    assert (i1, q1) == (i0, q0)               # the release at the exception is offset
+    assert (i2, q2) == (i0 - 1, q0 - 1)       # fmi2FreeInstance releases the wrapper's
+    assert good[2] == (good[0][0] - 1, good[0][1] - 1)
+    assert c2 - c1 == c1 - c0                 # the class: as an instance that ran
+    other = Host(unzipped, md, SMALL, "after")
+    try:
+        other.step(0.0025)
+        assert other.get()[7] > 0
+    finally:
+        other.close()
 
 
 def test_a_state_of_another_model_or_corrupt_bytes_is_refused(unzipped, md):
@@ -377,7 +495,8 @@ def test_a_state_of_another_model_or_corrupt_bytes_is_refused(unzipped, md):
         blob = a.fmu.serializeFMUstate(a.fmu.getFMUstate())
         before = b.get()
         b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
-        assert any(s == 3 and "other parameters (viscosity)" in m for s, m in b.logs), b.logs
+        # the call returns OK (pythonfmu cannot say otherwise): logged as a warning
+        assert any(s == 1 and "other parameters (viscosity)" in m for s, m in b.logs), b.logs
         np.testing.assert_array_equal(b.get(), before)         # unchanged
         with pytest.raises(FMICallException):
             b.step(0.0025)                                      # refuses to go on blindly
