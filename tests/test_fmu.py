@@ -487,6 +487,19 @@ def test_freeing_an_instance_after_a_failed_initialization_releases_it_once(unzi
         other.close()
 
 
+def test_a_parameter_set_after_initialization_is_ignored_with_a_warning(unzipped, md):
+    host = Host(unzipped, md, SMALL, "fixed")
+    try:
+        host.set("nx", 3)                              # fmi2SetInteger returns OK
+        assert any(s == 1 and "parameter nx cannot change after initialization" in m
+                   and "3 ignored, it stays 8" in m for s, m in host.logs), host.logs
+        assert not [(s, m) for s, m in host.logs if s >= 3], host.logs
+        assert host.fmu.getInteger([host.vr["nx"].valueReference]) == [8]
+        host.step(0.0025)
+    finally:
+        host.close()
+
+
 def test_a_state_of_another_model_or_corrupt_bytes_is_refused(unzipped, md):
     a = Host(unzipped, md, SMALL, "a")
     b = Host(unzipped, md, dict(SMALL, viscosity=2e-3), "b")
