@@ -10,14 +10,17 @@ runs alone and that nothing in it goes unused).
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
 
 from .. import __version__
+from . import environment
 from .description import complete_model_description, variable_tables
 
 __all__ = ["PACKAGE", "BUNDLE_EXCLUDE", "ENTRY_MODULE", "bundle_name", "copy_bundle", "build"]
@@ -37,8 +40,17 @@ BUNDLE_EXCLUDE = frozenset({"__main__", "cli", "sweep", "paper", "fmu", "plottin
 # of the borrowed PyModule_GetDict): with nothing else holding the namespace, the
 # second instantiation in a process crashes the host (segmentation fault). The list
 # below holds 2^18 references, enough for that many instantiations per process (2 MiB).
+#
+# Before the solver is imported, {name}_environment (swimmer_fmu.fmu.environment) makes
+# the build environment importable in a host that did not start Python in it.
 ENTRY_MODULE = '''"""ChiralSwimmer FMU entry module (written by swimmer_fmu.fmu)."""
-from {name}.slave import ChiralSwimmer  # noqa: F401
+import os as _os
+
+import {name}_environment
+
+{name}_environment.enter(_os.path.dirname(_os.path.abspath(__file__)))
+
+from {name}.slave import ChiralSwimmer  # noqa: E402,F401
 
 # keeps this namespace alive across pythonfmu 0.7.0's extra release per instantiation
 _NAMESPACE_REFERENCES = [globals()] * (1 << 18)
@@ -87,14 +99,22 @@ def build(out):
         bundle = copy_bundle(tmp / "src" / name)
         script = tmp / "src" / f"{name}_fmu.py"
         script.write_text(ENTRY_MODULE.format(name=name))
-        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=[bundle],
+        finder = tmp / "src" / f"{name}_environment.py"
+        shutil.copyfile(Path(environment.__file__), finder)
+        record = tmp / "src" / environment.FILE
+        env = environment.record()
+        record.write_text(json.dumps(env, indent=1) + "\n")
+        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu",
+                                   project_files=[bundle, finder, record],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         # pythonfmu imported the bundled copy to read the slave: forget it, so that a
         # later build or an FMU run in this process loads its own copy
         for mod in [m for m in sys.modules if m == name or m.startswith(name + ".")
-                    or m == script.stem]:
+                    or m in (script.stem, finder.stem)]:
             del sys.modules[mod]
-        problems = _complete(raw, staged, units, starts, bounds)
+        linux = tmp / "linux64"
+        problems = _complete(raw, staged, units, starts, bounds,
+                             patch=lambda data: _link_libpython(data, env["libpython"], linux))
     problems += [str(p) for p in validate_fmu(str(staged))]
     if problems:
         staged.unlink()
@@ -103,17 +123,58 @@ def build(out):
     return out, []
 
 
-def _complete(raw, staged, units, starts, bounds):
-    """Copy the FMU ``raw`` to ``staged`` with its model description completed; the
-    description's problems."""
+#: The Linux binary in the FMU; pythonfmu builds it unlinked from libpython.
+LINUX_BINARY = "binaries/linux64/"
+
+
+def patchelf():
+    """The patchelf executable (the ``patchelf`` wheel puts it beside the interpreter), or
+    None."""
+    beside = Path(sys.executable).parent / "patchelf"
+    return str(beside) if beside.is_file() else shutil.which("patchelf")
+
+
+def _link_libpython(data, libpython, work):
+    """The Linux binary ``data`` (bytes) with the build interpreter's ``libpython`` as a
+    NEEDED library, found through an rpath: a C host's dlopen then loads Python itself
+    instead of failing on ``undefined symbol: _Py_NoneStruct``. In a Python host the
+    soname matches the libpython already loaded, so nothing more is loaded. Returns
+    (data, problems); unchanged when the interpreter has no shared libpython or the
+    build does not run on Linux (the binary's Python must be this one)."""
+    if libpython is None or not sys.platform.startswith("linux"):
+        return data, []
+    tool = patchelf()
+    if tool is None:
+        return data, ["patchelf not found (pip install patchelf): the Linux binary could "
+                      "not be linked to libpython, so C hosts could not load the FMU"]
+    work.mkdir(exist_ok=True)
+    so = work / "binary.so"
+    so.write_bytes(data)
+    soname = os.path.basename(libpython)
+    r = subprocess.run([tool, "--add-needed", soname, "--set-rpath",
+                        os.path.dirname(libpython), str(so)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        return data, [f"patchelf failed on the Linux binary: {r.stderr.strip()}"]
+    return so.read_bytes(), []
+
+
+def _complete(raw, staged, units, starts, bounds, patch=None):
+    """Copy the FMU ``raw`` to ``staged`` with its model description completed and the
+    Linux binary passed through ``patch`` (bytes -> (bytes, problems)); the problems."""
     problems = []
     with zipfile.ZipFile(raw) as zin, \
             zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
-                text, problems = complete_model_description(data.decode("utf-8"), units,
-                                                            starts, bounds)
+                text, more = complete_model_description(data.decode("utf-8"), units,
+                                                        starts, bounds)
+                problems += more
                 data = text.encode("utf-8")
+            elif (patch is not None and item.filename.startswith(LINUX_BINARY)
+                  and item.filename.endswith(".so")):
+                data, more = patch(data)
+                problems += more
             zout.writestr(item.filename, data)
     return problems
