@@ -6,7 +6,9 @@
  *                  [-p VR=VALUE ...]
  * prints one line per step: t followed by the outputs (%.17g), and "status N" lines
  * for non-OK steps. Exit 0 when every call returned OK. With FMI2_HOST_QUICK_EXIT set
- * it leaves through _exit() after fmi2FreeInstance, skipping the exit handlers. */
+ * it leaves through _exit() after fmi2FreeInstance, skipping the exit handlers.
+ * It needs no environment variables: the FMU's Linux binary loads the Python it was
+ * built with (docs/fmu.md, C and C++ hosts). */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -95,7 +97,7 @@ int main(int argc, char **argv) {
     bad |= fmi2Terminate(c);
     fmi2FreeInstance(c);
     if (getenv("FMI2_HOST_QUICK_EXIT")) {
-        /* skip the exit handlers: see the README on C hosts and scipy's libgfortran */
+        /* skip the exit handlers: docs/fmu.md, known host issues (scipy's libgfortran) */
         fflush(stdout);
         fflush(stderr);
         _exit(bad ? 1 : 0);
