@@ -5,7 +5,9 @@ The solver is bundled into the FMU's resources under a version-specific name
 Python has installed, and two FMUs of different versions can share one process.
 Only what the FMU runs is bundled: :data:`BUNDLE_EXCLUDE` leaves out the parts of the
 package that sit on top of the solver (``tests/test_fmu.py`` checks that the bundle
-runs alone and that nothing in it goes unused).
+runs alone and that nothing in it goes unused). On Linux the binary is linked to this
+interpreter's libpython and the environment is recorded beside the bundle, for C and
+C++ hosts (:mod:`~swimmer_fmu.fmu.environment`).
 """
 
 from __future__ import annotations
