@@ -4,6 +4,7 @@ no VIRTUAL_ENV), compared with fmpy. docs/fmu.md, "Where it runs", describes wha
 tests rely on."""
 
 import ctypes
+import importlib
 import importlib.metadata
 import json
 import os
@@ -83,6 +84,18 @@ def test_the_linux_binary_loads_the_build_interpreters_libpython_itself(unzipped
     assert Path(env["prefix"]).samefile(sys.prefix)
     site_packages = Path(np.__file__).parents[1]
     assert any(Path(p).samefile(site_packages) for p in env["path"]), env["path"]
+
+
+def test_a_build_without_patchelf_is_refused_naming_it(tmp_path, monkeypatch):
+    """Where patchelf is missing the Linux binary would not load in C hosts: the build
+    lists that as a problem (and then writes nothing, as for any problem)."""
+    build = importlib.import_module("swimmer_fmu.fmu.build")
+
+    monkeypatch.setattr(build, "patchelf", lambda: None)
+    monkeypatch.setattr(build.sys, "platform", "linux")
+    data, problems = build._link_libpython(b"\x7fELF", "/lib/libpython3.11.so.1.0", tmp_path)
+    assert data == b"\x7fELF"
+    assert len(problems) == 1 and "patchelf not found (pip install patchelf)" in problems[0]
 
 
 def test_the_windows_binary_is_pythonfmus_own(unzipped):

@@ -130,10 +130,18 @@ LINUX_BINARY = "binaries/linux64/"
 
 
 def patchelf():
-    """The patchelf executable (the ``patchelf`` wheel puts it beside the interpreter), or
-    None."""
-    beside = Path(sys.executable).parent / "patchelf"
-    return str(beside) if beside.is_file() else shutil.which("patchelf")
+    """The patchelf executable, or None: the ``patchelf`` wheel's (found through its
+    metadata, so also when its environment's ``bin`` is not on PATH), else one on PATH."""
+    from importlib import metadata
+
+    try:
+        files = metadata.distribution("patchelf").files or []
+    except metadata.PackageNotFoundError:
+        files = []
+    for f in files:
+        if f.name == "patchelf" and Path(f.locate()).is_file():
+            return str(Path(f.locate()).resolve())
+    return shutil.which("patchelf")
 
 
 def _link_libpython(data, libpython, work):

@@ -52,20 +52,23 @@ def _libpython():
 def record():
     """What the FMU needs to find this interpreter's environment again (a JSON-able dict):
     the platform, the version, the prefixes, the shared libpython (or None), the search
-    path entries that belong to the installation and the environment (standard library,
-    lib-dynload, site-packages; not a checkout or the current directory), and which of
-    them are site directories."""
-    roots = {os.path.realpath(p) for p in (sys.prefix, sys.exec_prefix, sys.base_prefix,
-                                           sys.base_exec_prefix)}
+    path (``path``: the standard library, lib-dynload, the site directories and what their
+    ``.pth`` files add; not the current directory, the script's directory or PYTHONPATH,
+    which belong to the shell that ran the build) and the site directories among it."""
     sites = [os.path.realpath(p) for p in site.getsitepackages()]
     user = site.getusersitepackages()
     if site.ENABLE_USER_SITE and user and os.path.isdir(user):
         sites.append(os.path.realpath(user))
+    shell = {os.path.realpath(os.curdir)}
+    shell |= {os.path.realpath(p) for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+              if p}
+    if sys.path and sys.path[0] and not sys.flags.safe_path:
+        shell.add(os.path.realpath(sys.path[0]))
     path = []
     for p in sys.path:
         real = os.path.realpath(p) if p else ""
         if real and os.path.exists(real) and real not in path and (
-                real in sites or any(real == r or real.startswith(r + os.sep) for r in roots)):
+                real in sites or real not in shell):
             path.append(real)
     path += [s for s in sites if s not in path and os.path.isdir(s)]
     return {"platform": sys.platform, "version": list(sys.version_info[:2]),
