@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import predict_approach
+from .interrupt import Interrupted
 from .runner import OUTPUTS, FMUStepError, Trajectory
 from .steering import SteeringController, TargetSequence
 
 __all__ = ["ClosedLoopResult", "run_closed_loop", "compare_with_model", "make_controller",
            "STATUSES"]
 
-STATUSES = ("reached", "not_reached", "not_steerable", "failed")
+STATUSES = ("reached", "not_reached", "not_steerable", "failed", "interrupted")
 _X = OUTPUTS.index("position.x")
 _POS = slice(_X, _X + 3)
 _THETA = OUTPUTS.index("theta_max")
@@ -133,6 +134,10 @@ def run_closed_loop(cosim, scenario, model, design, *, progress=None):
         except FMUStepError as exc:
             seq.abandon(t, x)
             status, message = "failed", str(exc)
+            break
+        except Interrupted as exc:
+            seq.abandon(t, x)
+            status, message = "interrupted", f"{exc} at t = {t:.4g} s"
             break
         y = cosim.outputs()
         if progress is not None:

@@ -14,14 +14,20 @@
 5. Prints a summary table and writes ``trajectory.csv``, ``summary.json`` and
    ``steering.png`` into DIR, default ``results/`` (:mod:`controllers.report`).
 
+SIGINT (Ctrl-C) or SIGTERM stops the run before the next FMU step
+(:mod:`controllers.interrupt`): ``trajectory.csv`` so far and a ``summary.json``
+with status ``interrupted`` are written, one line goes to stderr, and the exit
+status is 128 + the signal number.
+
 Exit status: 0 when every target was reached, 1 otherwise (not reached, not
 steerable, failed, or the FMU could not be built), 2 for a bad scenario or
-bad arguments.
+bad arguments, 130 after SIGINT, 143 after SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 import sys
 import time as _time
@@ -33,17 +39,18 @@ from . import report
 from ._files import write_problem
 from .closed_loop import compare_with_model, run_closed_loop
 from .design import design_gain
-from .fmu import FMUBuildError, default_fmu, ensure_fmu
+from .fmu import FMUBuildError, default_fmu, ensure_fmu, needs_build
 from .identification import identify
-from .runner import CoSimulation, FMUInitError, FMUStepError
+from .interrupt import Interrupted, StopSignals
+from .runner import CoSimulation, FMUInitError, FMUStepError, Trajectory
 from .scenario import DEFAULT_SCENARIO, ScenarioError, check_swimmer_parameters, load_scenario
 
 __all__ = ["main", "run_demo", "prepare", "run_identification", "run_steering", "DemoRun",
-           "DemoExit"]
+           "DemoExit", "feasibility_warnings"]
 
 
 class DemoExit(Exception):
-    """The demo stops with ``status`` (1 or 2, see :func:`main`) and ``message``."""
+    """The demo stops with ``status`` (see :func:`main`) and ``message``."""
 
     def __init__(self, status, message):
         super().__init__(message)
@@ -65,6 +72,8 @@ class DemoRun:
     steps_per_period: int
     build_seconds: float      # spent building the FMU (0 when it was up to date)
     t_run: float              # perf_counter() once the FMU is there
+    built: bool = False       # whether the FMU was (re)built for this run
+    stop: object = None       # the StopSignals of the run (None: signals act as usual)
 
 
 def _fmu_parameters(scenario, fmu_path):
@@ -100,6 +109,49 @@ def _init_error_as_scenario_error(exc, params):
     if names:
         return ScenarioError(f"swimmer.{names[0]}", f"refused by the FMU: {text}")
     return ScenarioError("swimmer", f"the FMU refused the parameters {params}: {text}")
+
+
+def feasibility_warnings(scenario, model):
+    """The targets that the identified top speed cannot reach within their timeouts.
+
+    A lower bound of the time each target needs, from where the swimmer will be
+    when it becomes active: the first after the twist hold (its least,
+    ``twist_periods``) and the sign probe (one period at ``field_min``), the next at
+    the previous target. It needs to cover the distance to the near edge of the
+    tolerance at the top speed of the speed map, then stay one period (the hold
+    that counts it as reached). One warning per target whose bound exceeds the time
+    it has; the run goes ahead (a conservative model may be wrong).
+
+    Parameters
+    ----------
+    scenario : controllers.scenario.Scenario
+    model : controllers.identification.IdentifiedModel
+        Its ``speed_map``, ``sigma`` and ``period``.
+
+    Returns
+    -------
+    list of str
+    """
+    settings = scenario.controller
+    period = model.period
+    top = max(model.speed_map.speeds)
+    out = []
+    lead = settings.twist_periods * period + period
+    where = model.sigma * model.speed_map.speed(settings.field_min) * period
+    for i, tg in enumerate(scenario.targets, 1):
+        left = tg.timeout - (lead if i == 1 else 0.0)
+        distance = max(abs(tg.position - where) - tg.tolerance, 0.0)
+        need = (distance / top if top > 0 else math.inf) + period
+        if need > left:
+            start = ("after the twist hold and the sign probe, near "
+                     if i == 1 else "from the previous target, ")
+            out.append(f"target {i} ({tg.position * 1e6:+.2f} um within {tg.timeout:g} s) "
+                       f"looks out of reach: {start}{where * 1e6:+.2f} um, its tolerance band is "
+                       f"{distance * 1e6:.2f} um away; at the identified top speed "
+                       f"{top * 1e3:.3f} mm/s, which takes {need:.3g} s with the one-period "
+                       f"hold, but {max(left, 0.0):.3g} s are left; running it anyway")
+        where = tg.position
+    return out
 
 
 def _warnings(scenario, model):
@@ -138,9 +190,10 @@ def prepare(scenario_path, out_dir, fmu=None, log=None):
     problem = write_problem(out_dir)
     if problem:
         raise DemoExit(2, f"--out {out_dir}: {problem}")
-    build_seconds = 0.0
+    build_seconds, built = 0.0, False
     if fmu is None:
         t_b = _time.perf_counter()
+        built = needs_build(default_fmu())
         try:
             fmu_path = ensure_fmu(default_fmu(), log=log)
         except FMUBuildError as exc:
@@ -156,7 +209,7 @@ def prepare(scenario_path, out_dir, fmu=None, log=None):
     except ScenarioError as exc:
         raise DemoExit(2, f"scenario {scenario_path}: {exc}") from None
     return DemoRun(scenario_path, scenario, pathlib.Path(out_dir), fmu_path, params,
-                   design_name, period, steps_per_period, build_seconds, t_run)
+                   design_name, period, steps_per_period, build_seconds, t_run, built)
 
 
 def run_identification(run, bar):
@@ -165,11 +218,14 @@ def run_identification(run, bar):
     ``timing`` holds the wall time of the identification and the time and count of its
     ``doStep`` calls. A refused parameter set raises :class:`DemoExit` (2); a failed
     step writes a ``failed`` summary.json (the run has started, its outcome is kept) and
-    raises :class:`DemoExit` (1).
+    raises :class:`DemoExit` (1); a stop signal writes an empty ``trajectory.csv`` and
+    an ``interrupted`` summary.json and raises :class:`DemoExit` (128 + signal).
     """
     settings = run.scenario.controller
+    before_step = run.stop.check if run.stop is not None else None
     try:
-        sim = CoSimulation(run.fmu_path, run.params, instance_name="identification")
+        sim = CoSimulation(run.fmu_path, run.params, instance_name="identification",
+                           before_step=before_step)
     except FMUInitError as exc:
         raise DemoExit(2, f"scenario {run.scenario_path}: "
                           f"{_init_error_as_scenario_error(exc, run.params)}") from None
@@ -186,6 +242,19 @@ def run_identification(run, bar):
         report.write_summary(run.out, report.failure_summary(message, run.design_name,
                                                              run.scenario, run.fmu_path))
         raise DemoExit(1, message) from None
+    except Interrupted as exc:
+        t_stop = sim.time
+        run.out.mkdir(parents=True, exist_ok=True)
+        Trajectory().to_csv(run.out / "trajectory.csv")
+        summary = report.failure_summary(f"{exc} at t = {t_stop:.4g} s of the identification",
+                                         run.design_name, run.scenario, run.fmu_path)
+        summary.update(status="interrupted",
+                       interrupted={"signal": exc.name, "phase": "identification",
+                                    "time": t_stop})
+        report.write_summary(run.out, summary)
+        raise DemoExit(exc.exit_status, f"{summary['message']}, no target reached; wrote "
+                                        f"{run.out / 'trajectory.csv'} (empty), "
+                                        f"{run.out / 'summary.json'}") from None
     finally:
         sim.close()
     timing = {"identification_wall_seconds": _time.perf_counter() - t_id,
@@ -201,14 +270,17 @@ def run_steering(run, model, bar, err):
     scenario = run.scenario
     design = design_gain(model.lag, model.delay, scenario.step,
                          phase_margin=scenario.controller.phase_margin)
-    warnings = _warnings(scenario, model)
+    warnings = feasibility_warnings(scenario, model) + _warnings(scenario, model)
     for w in warnings:
         print(f"warning: {w}", file=err)
     bar.reset()
-    with CoSimulation(run.fmu_path, run.params, instance_name="steering") as sim:
+    before_step = run.stop.check if run.stop is not None else None
+    with CoSimulation(run.fmu_path, run.params, instance_name="steering",
+                      before_step=before_step) as sim:
         result = run_closed_loop(sim, scenario, model, design,
                                  progress=lambda f, s: bar("closed loop", f, s))
-    bar("closed loop", 1.0, result.status)
+    if result.status != "interrupted":
+        bar("closed loop", 1.0, result.status)
     predictions = compare_with_model(result, scenario, model, design)
     return design, warnings, result, predictions
 
@@ -219,6 +291,7 @@ def _timing(run, ident_timing, result, total):
     return {
         "demo_wall_seconds": total,
         "build_seconds": run.build_seconds,
+        "fmu_built": run.built,
         **ident_timing,
         "closed_loop_wall_seconds": result.wall_seconds,
         "closed_loop_dostep_seconds": result.dostep_seconds,
@@ -230,30 +303,56 @@ def _timing(run, ident_timing, result, total):
 
 
 def run_demo(scenario_path=DEFAULT_SCENARIO, out_dir="results", fmu=None, stream=None,
-             progress=True):
+             progress=None):
     """Run the demo; returns ``(exit_status, summary dict or None)``.
 
     Parameters are those of the command line (see :func:`main`); ``stream``
-    receives the printed text (default ``sys.stdout``; errors also go there).
+    receives the printed text (default ``sys.stdout``; errors, warnings and the
+    progress bar go to ``sys.stderr`` then, else also to ``stream``). ``progress``:
+    True draws the progress bar, False does not, None (default) draws it when that
+    stream is a terminal. While it runs, SIGINT and SIGTERM stop it between FMU
+    steps (exit status 128 + the signal number, see the module docstring).
     """
     stream = stream or sys.stdout
     err = sys.stderr if stream is sys.stdout else stream
-    try:
-        run = prepare(scenario_path, out_dir, fmu, log=lambda s: print(s, file=stream))
-        bar = report.Progress(stream, enabled=progress)
-        model, ident_timing = run_identification(run, bar)
-        design, warnings, result, predictions = run_steering(run, model, bar, err)
-    except DemoExit as exc:
-        print(f"error: {exc}", file=err)
-        return exc.status, None
-    run.out.mkdir(parents=True, exist_ok=True)
-    report.write_results(run.out, result, run.scenario, predictions, run.design_name)
-    timing = _timing(run, ident_timing, result, _time.perf_counter() - run.t_run)
-    summary = report.write_summary(run.out, report.demo_summary(
-        run, model, design, warnings, result, predictions, timing))
+    if progress is None:
+        progress = hasattr(err, "isatty") and err.isatty()
+    with StopSignals() as stop:
+        try:
+            run = prepare(scenario_path, out_dir, fmu, log=lambda s: print(s, file=stream))
+            run.stop = stop
+            stop.check()
+            bar = report.Progress(err, enabled=progress)
+            model, ident_timing = run_identification(run, bar)
+            design, warnings, result, predictions = run_steering(run, model, bar, err)
+        except Interrupted as exc:
+            print(f"{exc} before the run started; nothing written", file=err)
+            return exc.exit_status, None
+        except DemoExit as exc:
+            print(("" if exc.status > 128 else "error: ") + str(exc), file=err)
+            return exc.status, None
+        run.out.mkdir(parents=True, exist_ok=True)
+        timing = _timing(run, ident_timing, result, _time.perf_counter() - run.t_run)
+        summary = report.demo_summary(run, model, design, warnings, result, predictions,
+                                      timing)
+        if result.status == "interrupted":
+            # stop promptly: the trajectory and the summary, not the figure
+            result.trajectory.to_csv(run.out / "trajectory.csv")
+            summary["interrupted"] = {"signal": Interrupted(stop.signum).name,
+                                      "phase": "closed loop",
+                                      "time": result.trajectory.arrays()["t"][-1]}
+            summary = report.write_summary(run.out, summary)
+            reached = [i + 1 for i, r in enumerate(result.targets) if r.reached]
+            print(f"{result.message} in the closed loop, target(s) reached: "
+                  f"{reached or 'none'} of {len(result.targets)}; wrote "
+                  f"{run.out / 'trajectory.csv'}, {run.out / 'summary.json'}", file=err)
+            return 128 + stop.signum, summary
+        report.write_results(run.out, result, run.scenario, predictions, run.design_name)
+        summary = report.write_summary(run.out, summary)
     report.print_report(stream, run.out, run, model, design, result, predictions,
                         summary["timing"])
     return (0 if result.status == "reached" else 1), summary
+
 
 
 def main(argv=None):
@@ -264,7 +363,9 @@ def main(argv=None):
                     "rotation and setting its magnitude (co-simulated with fmpy).",
         epilog="Exit status: 0 every target reached; 1 otherwise (not reached, not steerable, "
                "failed, or the FMU could not be built); 2 bad scenario or arguments (nothing "
-               "written). Scenario format and outputs: docs/controller.md.")
+               "written); 130 (SIGINT, Ctrl-C) or 143 (SIGTERM): stopped, with the trajectory "
+               "so far and summary.json written. Scenario format and outputs: "
+               "docs/controller.md.")
     ap.add_argument("--scenario", default=str(DEFAULT_SCENARIO), metavar="FILE",
                     help="scenario JSON file (default: %(default)s)")
     ap.add_argument("--out", default="results", metavar="DIR",
@@ -274,9 +375,14 @@ def main(argv=None):
                     help=f"use this FMU as it is (default: {default_fmu()}, built or rebuilt "
                          "when missing or older than the package sources: with build_fmu.py "
                          "in a checkout, else with python -m swimmer_fmu.fmu build)")
-    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    bar = ap.add_mutually_exclusive_group()
+    bar.add_argument("--quiet", action="store_true", help="no progress bar")
+    bar.add_argument("--progress", action="store_true",
+                     help="draw the progress bar on stderr also when it is not a terminal "
+                          "(default: only on a terminal)")
     args = ap.parse_args(argv)
-    status, _ = run_demo(args.scenario, args.out, fmu=args.fmu, progress=not args.quiet)
+    status, _ = run_demo(args.scenario, args.out, fmu=args.fmu,
+                         progress=False if args.quiet else True if args.progress else None)
     return status
 
 

@@ -178,8 +178,9 @@ def print_report(stream, out, run, model, design, result, predictions, timing):
     cosim_wall = timing["identification_wall_seconds"] + timing["closed_loop_wall_seconds"]
     cosim_dostep = (timing["identification_dostep_seconds"]
                     + timing["closed_loop_dostep_seconds"])
-    p(f"timing: demo {timing['demo_wall_seconds']:.1f} s (+ build "
-      f"{timing['build_seconds']:.1f} s); co-simulation "
+    build = (f" (+ build {timing['build_seconds']:.1f} s)" if timing.get("fmu_built")
+             else "")
+    p(f"timing: demo {timing['demo_wall_seconds']:.1f} s{build}; co-simulation "
       f"{cosim_wall:.1f} s of which doStep {cosim_dostep:.1f} s: "
       f"{100 * timing['cosim_outside_dostep_fraction']:.2f} % outside doStep "
       f"({100 * timing['demo_outside_dostep_fraction']:.1f} % of the whole demo)")

@@ -109,6 +109,10 @@ class CoSimulation:
         ``step * 2**-max_splits`` (>= 0).
     instance_name : str
         FMI instance name.
+    before_step : callable, optional
+        Called with no arguments before every communication step; an exception it
+        raises stops the run there, outside the FMU, with the FMU at the last
+        communication point (:class:`controllers.interrupt.StopSignals.check`).
 
     Notes
     -----
@@ -116,7 +120,8 @@ class CoSimulation:
     communication point; :meth:`do_step` advances it.
     """
 
-    def __init__(self, fmu_path, parameters=None, *, max_splits=3, instance_name="swimmer"):
+    def __init__(self, fmu_path, parameters=None, *, max_splits=3, instance_name="swimmer",
+                 before_step=None):
         if isinstance(max_splits, bool) or not isinstance(max_splits, int) or max_splits < 0:
             raise ValueError(f"max_splits must be an integer >= 0, got {max_splits!r}")
         self.fmu_path = str(fmu_path)
@@ -129,6 +134,7 @@ class CoSimulation:
             raise ValueError(f"{self.fmu_path} lacks the variables {missing} of the "
                              "ChiralSwimmer interface")
         self.max_splits = max_splits
+        self.before_step = before_step
         self.log = []
         self.retries = []
         self.time = 0.0
@@ -291,9 +297,13 @@ class CoSimulation:
         FMUStepError
             The step failed also with the smallest retry step; the FMU is back at
             the start of the step.
+        Exception
+            Whatever ``before_step`` raises, before the step starts.
         """
         if not step > 0.0:
             raise ValueError(f"step must be > 0 s, got {step!r}")
+        if self.before_step is not None:
+            self.before_step()
         t_start = self.time
         n_log = len(self.log)
         t0 = _time.perf_counter()
@@ -386,11 +396,17 @@ class Trajectory:
         out["mode"] = np.asarray(cols[-1], dtype=object)
         return out
 
+    @classmethod
+    def header(cls):
+        """The CSV column names, ``name_unit`` (``/`` in a unit written ``_``: ``vx_m_s``;
+        no unit suffix for dimensionless columns)."""
+        return [f"{n}_{u.replace('/', '_')}" if u != "-" else n for n, u in cls.COLUMNS]
+
     def to_csv(self, path):
         """Write the record as CSV with a ``name_unit`` header (atomically, see
         :mod:`controllers._files`)."""
         with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow([f"{n}_{u}" if u != "-" else n for n, u in self.COLUMNS])
+            w.writerow(self.header())
             for row in self._rows:
                 w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])

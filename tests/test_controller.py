@@ -17,19 +17,21 @@ import csv
 import json
 import math
 import pathlib
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from controllers.runner import OUTPUTS, CoSimulation, FMUInitError, FMUStepError
+from controllers.runner import OUTPUTS, CoSimulation, FMUInitError, FMUStepError, Trajectory
 from controllers.scenario import DEFAULT_SCENARIO
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COARSE = {"nx": 10, "ny": 2, "steps_per_period": 16}
 PERIOD = 0.01  # the FMU's default frequency is 100 Hz (checked below)
 X, VX, PS = (OUTPUTS.index(n) for n in ("position.x", "velocity.x", "period_speed"))
+PROGRESS_BAR = re.compile(r"\[[#.]{30}\] +\d+%")  # controllers.report.Progress
 
 
 @pytest.fixture(scope="session")
@@ -173,6 +175,25 @@ def test_demo_writes_its_outputs(demo):
     assert summary["design"] == "bidirectional"
     text = (out / "stdout.txt").read_text()
     assert "time to reach" in text and "status: reached" in text
+    assert "(+ build" not in text  # the FMU was given (--fmu): nothing was built
+
+
+def documented_columns(doc, file_name):
+    """The backquoted column names of the paragraph of ``doc`` that starts with
+    ``file_name`` (e.g. "`trajectory.csv`: one row per communication point: `t_s`, ...")."""
+    text = (ROOT / "docs" / doc).read_text()
+    start = text.index(f"`{file_name}`: ")
+    paragraph = text[start:text.index("\n\n", start)]
+    return re.findall(r"`([^`]+)`", paragraph)[1:]
+
+
+def test_csv_headers_are_the_documented_columns(demo):
+    _, _, out = demo
+    with open(out / "trajectory.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    documented = documented_columns("controller.md", "trajectory.csv")
+    assert header == documented == Trajectory.header()
+    assert "vx_m_s" in header and not any("/" in name for name in header)
 
 
 def test_design_margins_on_the_identified_model(demo):
@@ -209,7 +230,8 @@ def test_unidirectional_design_is_not_steerable(fmu, tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "status: not_steerable (the swimmer does not respond to reversals" in proc.stdout
-    assert "closed loop" in proc.stdout  # the progress bar
+    # the progress bar is off when stderr is not a terminal (the SIGINT test forces it)
+    assert not PROGRESS_BAR.search(proc.stdout) and not PROGRESS_BAR.search(proc.stderr)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "not_steerable" and summary["design"] == "unidirectional"
     assert "does not respond to reversals" in summary["message"]
@@ -289,3 +311,88 @@ def test_no_retries_when_max_splits_is_zero(fmu):
             sim.do_step(PERIOD / 4)
         assert [r.step for r in sim.retries] == [PERIOD / 4]
         assert sim.time == 0.0
+
+
+# ---------------------------------------------------------------- stop signals
+
+def start_demo(fmu, scenario, out):
+    """The demo as a subprocess with the progress bar forced on (stderr is a pipe)."""
+    return subprocess.Popen([sys.executable, "-m", "controllers.demo", "--scenario",
+                             str(scenario), "--out", str(out), "--fmu", str(fmu), "--progress"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def stderr_until(proc, text):
+    """stderr lines up to the first one holding ``text``."""
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"the demo ended before printing {text!r}: {''.join(lines)}")
+
+
+def stop_demo(proc, signum):
+    """Send ``signum``; the exit status, stdout, the rest of stderr, and the seconds the
+    demo took to exit."""
+    import time
+
+    t0 = time.perf_counter()
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, out, err, time.perf_counter() - t0
+
+
+def test_sigint_in_the_closed_loop_stops_the_demo_and_keeps_the_trajectory(fmu, tmp_path):
+    """Ctrl-C while steering: exit 130 within a few FMU steps, trajectory.csv so far,
+    summary.json interrupted; the first target (+200 um in 0.1 s, out of reach at the
+    identified ~0.83 mm/s) was warned about before the closed loop, and still run."""
+    import signal
+
+    scen = write_scenario(tmp_path / "far.json", targets=[
+        {"position": 2e-4, "tolerance": 2e-6, "timeout": 0.1},
+        {"position": -2e-5, "tolerance": 2e-6, "timeout": 0.3}])
+    out = tmp_path / "out"
+    proc = start_demo(fmu, scen, out)
+    before = stderr_until(proc, "closed loop ")
+    status, stdout, err, seconds = stop_demo(proc, signal.SIGINT)
+    assert status == 130, stdout + err
+    assert seconds < 10.0  # one FMU step is ~0.02-0.3 s; a busy machine gets slack
+    assert any(line.startswith("warning: target 1 (+200.00 um within 0.1 s) looks out of "
+                               "reach") for line in before), "".join(before)
+    assert any(PROGRESS_BAR.search(line) for line in before)
+    assert not PROGRESS_BAR.search(stdout) and "status:" not in stdout
+    message = [line for line in err.splitlines() if line.startswith("interrupted")]
+    assert len(message) == 1
+    assert message[0].startswith("interrupted by SIGINT at t = ")
+    assert message[0].endswith(f"wrote {out / 'trajectory.csv'}, {out / 'summary.json'}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["interrupted"]["signal"] == "SIGINT"
+    assert summary["interrupted"]["phase"] == "closed loop"
+    assert [t["reached"] for t in summary["targets"]] == [False, False]
+    assert any("target 1 (+200.00 um" in w for w in summary["warnings"])
+    with open(out / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == Trajectory.header() and len(rows) > 2
+    assert float(rows[-1][0]) == pytest.approx(summary["interrupted"]["time"])
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+
+
+def test_sigterm_in_the_identification_stops_the_demo(fmu, tmp_path):
+    import signal
+
+    out = tmp_path / "out"
+    proc = start_demo(fmu, DEFAULT_SCENARIO, out)
+    stderr_until(proc, "identification ")
+    status, stdout, err, seconds = stop_demo(proc, signal.SIGTERM)
+    assert status == 143, stdout + err
+    assert seconds < 10.0
+    assert err.strip().splitlines()[-1].startswith(
+        "interrupted by SIGTERM at t = ") and "of the identification, no target reached" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["interrupted"]["phase"] == "identification"
+    assert not any(t["reached"] for t in summary["targets"])
+    assert (out / "trajectory.csv").read_text().splitlines() == [",".join(Trajectory.header())]

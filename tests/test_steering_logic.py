@@ -416,3 +416,75 @@ def test_twist_hold_lasts_until_the_twist_has_formed():
     a = res.trajectory.arrays()
     assert a["t"][np.argmax(a["mode"] != "twist")] == pytest.approx(0.1)  # 5 x 2 periods
     assert any("twist still changing" in e for _, e in res.events)
+
+
+# ---------------------------------------------------------------- feasibility, interrupts
+
+def test_feasibility_warns_for_a_target_the_top_speed_cannot_reach_in_time():
+    """+200 um in 0.1 s at 0.83 mm/s: (205.7 - 2) um / 0.83 mm/s + one 10 ms period =
+    0.255 s at least (from -5.7 um, where the probe at 0.57 mm/s leaves it), and the twist
+    hold (2 periods) and the probe (1) leave 0.07 s. The next target (-20 um, 0.3 s) from +200 um needs
+    (220 - 2) um / 0.83 mm/s + 10 ms = 0.273 s: reachable. A third one, +200 um again
+    in 0.2 s, needs the same and is not."""
+    from types import SimpleNamespace
+
+    from controllers.demo import feasibility_warnings
+
+    model = SimpleNamespace(speed_map=SpeedMap((0.001, 0.02), (5.7e-4, 8.3e-4)), sigma=-1,
+                            period=PERIOD)
+    sc = parse_scenario({"step": 0.0025, "targets": [
+        {"position": 2e-4, "tolerance": 2e-6, "timeout": 0.1},
+        {"position": -2e-5, "tolerance": 2e-6, "timeout": 0.3},
+        {"position": 2e-4, "tolerance": 2e-6, "timeout": 0.2}],
+        "controller": {"field_min": 0.001, "field_max": 0.02}})
+    w1, w3 = feasibility_warnings(sc, model)
+    assert w1.startswith("target 1 (+200.00 um within 0.1 s) looks out of reach")
+    assert "top speed 0.830 mm/s" in w1 and "0.07 s are left" in w1
+    assert "near -5.70 um, its tolerance band is 203.70 um away" in w1
+    assert "takes 0.255 s with the one-period hold" in w1
+    assert w3.startswith("target 3 (+200.00 um within 0.2 s)") and "0.2 s are left" in w3
+    assert feasibility_warnings(scenario([3e-5, -2e-5, 1e-5]), model) == []
+
+
+class InterruptedCoSim(FakeCoSim):
+    """Raises Interrupted before its ``after``-th step, as CoSimulation does through its
+    ``before_step`` hook once a stop signal has been noted."""
+
+    def __init__(self, after, **kwargs):
+        super().__init__(**kwargs)
+        self.after = after
+
+    def do_step(self, h):
+        from controllers.interrupt import Interrupted
+
+        if self.dostep_calls >= self.after:
+            raise Interrupted(2)
+        super().do_step(h)
+
+
+def test_an_interrupt_ends_the_closed_loop_with_the_trajectory_so_far():
+    _, sc, model, design = make()
+    sim = InterruptedCoSim(after=30)
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.status == "interrupted"
+    assert res.message == "interrupted by SIGINT at t = 0.075 s"
+    assert sim.dostep_calls == 30 and len(res.trajectory) == 31
+    assert [r.reached for r in res.targets] == [False, False, False]
+
+
+def test_stop_signals_note_the_first_signal_and_then_step_aside():
+    import os
+    import signal
+
+    from controllers.interrupt import Interrupted, StopSignals
+
+    before = signal.getsignal(signal.SIGINT)
+    with StopSignals() as stop:
+        stop.check()  # nothing yet
+        os.kill(os.getpid(), signal.SIGINT)
+        assert stop.requested and signal.getsignal(signal.SIGINT) is before
+        with pytest.raises(Interrupted) as info:
+            stop.check()
+    assert info.value.exit_status == 130 and info.value.name == "SIGINT"
+    assert Interrupted(signal.SIGTERM).exit_status == 143
+    assert signal.getsignal(signal.SIGINT) is before
