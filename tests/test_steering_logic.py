@@ -488,3 +488,54 @@ def test_stop_signals_note_the_first_signal_and_then_step_aside():
     assert info.value.exit_status == 130 and info.value.name == "SIGINT"
     assert Interrupted(signal.SIGTERM).exit_status == 143
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_steering_figure_names_every_phase_and_marker_in_its_legend(tmp_path):
+    """The figure of a fake run (twist, probe, three targets reached, holds): the legend
+    of the position panel names every shaded phase, line and marker; the model line is
+    drawn above the wider co-simulation line in another colour; µm is written µm."""
+    import matplotlib.colors as mcolors
+
+    from controllers.plotting import PHASES, plot_steering
+
+    sim, sc, model, design = make(sim_kwargs={"twist": lambda t: min(t, 0.02)})
+    res = run_closed_loop(sim, sc, model, design)
+    assert res.status == "reached"
+    fig = plot_steering(res, sc, tmp_path / "steering.png",
+                        compare_with_model(res, sc, model, design))
+    assert (tmp_path / "steering.png").read_bytes()[:4] == b"\x89PNG"
+    top = fig.axes[0]
+    labels = [t.get_text() for t in top.get_legend().get_texts()]
+    assert labels == [label for label, _ in PHASES.values()] + [
+        "co-simulation (FMU)", "identified model, same controller", "target ± tolerance",
+        "reached: entered the tolerance for good", "target timeout (→: after the end)"]
+    # every target's timeout is past the end here: written at the target
+    notes = [t.get_text() for t in top.texts]
+    for i, r in enumerate(res.targets):
+        assert f" {i + 1}  (timeout at {(r.activated + 0.3) * 1e3:.0f} ms →)" in notes
+    assert "twist" in notes and "probe" in notes
+    lines = {ln.get_label(): ln for ln in top.get_lines()}
+    cosim, model_line = lines["co-simulation (FMU)"], lines["identified model, same controller"]
+    assert model_line.get_zorder() > cosim.get_zorder()
+    assert cosim.get_linewidth() >= 2 * model_line.get_linewidth()
+    assert mcolors.to_rgb(cosim.get_color()) != mcolors.to_rgb(model_line.get_color())
+    assert top.get_ylabel() == "centroid x − x(0) (µm)"
+    assert not any("um" in t for t in labels + notes + [ax.get_ylabel() for ax in fig.axes])
+
+
+def test_steering_figure_marks_a_timeout_inside_the_run():
+    from controllers.plotting import steering_figure
+
+    _, sc, model, design = make(targets=(2e-4,))  # far: given up at its timeout
+    sc = parse_scenario({"step": sc.step, "targets": [
+        {"position": 2e-4, "tolerance": 2e-6, "timeout": 0.1}],
+        "controller": {"field_min": 0.001, "field_max": 0.02}})
+    res = run_closed_loop(FakeCoSim(), sc, model, design)
+    assert res.status == "not_reached"
+    fig = steering_figure(res, sc)
+    top = fig.axes[0]
+    labels = [t.get_text() for t in top.get_legend().get_texts()]
+    assert "not reached: given up" in labels and "target timeout" in labels
+    vertical = [ln for ln in top.get_lines() if ln.get_linestyle() == ":"
+                and len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1]]
+    assert [ln.get_xdata()[0] for ln in vertical] == [pytest.approx(100.0)]
