@@ -52,8 +52,9 @@ def main(argv=None):
               f"{100 * (1 - do / wall):>11.2f}")
     print(f"co-simulation outside doStep: {100 * t['cosim_outside_dostep_fraction']:.2f} % "
           f"(target <= 5 %)")
-    print(f"whole demo: {t['demo_wall_seconds']:.1f} s wall (+ FMU build "
-          f"{t['build_seconds']:.1f} s), outside doStep {100 * t['demo_outside_dostep_fraction']:.1f} %"
+    build = f" (+ FMU build {t['build_seconds']:.1f} s)" if t.get("fmu_built") else ""
+    print(f"whole demo: {t['demo_wall_seconds']:.1f} s wall{build}, outside doStep "
+          f"{100 * t['demo_outside_dostep_fraction']:.1f} %"
           " (includes loading two FMU instances, the design, the prediction, the figure)")
     return 0
 

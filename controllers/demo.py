@@ -148,8 +148,8 @@ def feasibility_warnings(scenario, model):
             out.append(f"target {i} ({tg.position * 1e6:+.2f} um within {tg.timeout:g} s) "
                        f"looks out of reach: {start}{where * 1e6:+.2f} um, its tolerance band is "
                        f"{distance * 1e6:.2f} um away; at the identified top speed "
-                       f"{top * 1e3:.3f} mm/s, which takes {need:.3g} s with the one-period "
-                       f"hold, but {max(left, 0.0):.3g} s are left; running it anyway")
+                       f"{top * 1e3:.3f} mm/s that takes {need:.3g} s with the one-period "
+                       f"hold, and only {max(left, 0.0):.3g} s are left; running it anyway")
         where = tg.position
     return out
 

@@ -316,11 +316,18 @@ def test_no_retries_when_max_splits_is_zero(fmu):
 # ---------------------------------------------------------------- stop signals
 
 def start_demo(fmu, scenario, out):
-    """The demo as a subprocess with the progress bar forced on (stderr is a pipe)."""
+    """The demo as a subprocess with the progress bar forced on (stderr is a pipe).
+
+    SIGINT acts in it as at a terminal even when these tests run as a background job of
+    a non-interactive shell, whose children start with SIGINT ignored (and the demo
+    leaves an ignored signal ignored)."""
+    import signal
+
     return subprocess.Popen([sys.executable, "-m", "controllers.demo", "--scenario",
                              str(scenario), "--out", str(out), "--fmu", str(fmu), "--progress"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def stderr_until(proc, text):

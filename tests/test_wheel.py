@@ -12,6 +12,7 @@ are imported from the wheel's copy. The demo builds its FMU into the user cache
 """
 
 import os
+import re
 import shutil
 import site
 import subprocess
@@ -59,6 +60,7 @@ def test_the_installed_wheel_runs_the_demo_from_an_empty_directory(tmp_path):
     r = _run([str(python), "-m", "controllers.demo", "--quiet"], empty, env, 900)
     fmu = tmp_path / "cache" / "chiral-swimmer" / wheel.name.split("-")[1] / "ChiralSwimmer.fmu"
     assert f"building {fmu} (missing) with python -m swimmer_fmu.fmu build" in r.stdout
+    assert re.search(r"^timing: demo [\d.]+ s \(\+ build [\d.]+ s\); ", r.stdout, re.M), r.stdout
     assert fmu.is_file()
     assert f"scenario {purelib / 'controllers' / 'scenarios' / 'default.json'}" in r.stdout
     assert "status: reached" in r.stdout, r.stdout
