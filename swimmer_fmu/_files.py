@@ -35,7 +35,7 @@ def write_problem(directory):
     while not os.path.exists(base):
         base = os.path.dirname(base)
     if not os.path.isdir(base):
-        return f"{base!r} is not a directory"
+        return f"{base!r} is a file, not a directory"
     try:
         fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=base)
         os.close(fd)
@@ -48,12 +48,12 @@ def write_problem(directory):
 def output_file_problem(path):
     """Why the file ``path`` cannot be written ("" if it can).
 
-    Its directory must exist and take a new file (:func:`write_problem`), and
-    ``path`` must not be a directory. The message names the path.
+    Its directory may be missing (the caller creates it, as for an output
+    directory), but then the nearest existing folder above must be a directory that
+    takes a new file (:func:`write_problem`); ``path`` must not be a directory. The
+    message names the path.
     """
     parent = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(parent):
-        return f"directory {parent!r} of {path!r} does not exist"
     if os.path.isdir(path):
         return f"{path!r} is a directory, expected a file name"
     problem = write_problem(parent)
@@ -67,7 +67,7 @@ def output_dir_problem(path):
     must take a new file) but must not be a file. The message names the path.
     """
     if os.path.exists(path) and not os.path.isdir(path):
-        return f"{path!r} exists and is not a directory"
+        return f"{path!r} is a file, not a directory"
     problem = write_problem(path)
     return f"{path!r}: {problem}" if problem else ""
 

@@ -5,7 +5,8 @@ in place, elsewhere (a log file, a pipe) it writes whole lines, and a message li
 first clears a drawn bar. Two reporters say what it shows and when:
 :class:`StepProgress` the time steps of one run (``python -m swimmer_fmu
 simulate``), :class:`SweepProgress` the points of a sweep (``sweep`` and the paper's
-figures). The library itself prints nothing: only the command lines make these.
+figures). The library itself prints nothing: only the command lines make these,
+and they show them on a terminal only unless asked (:func:`progress_wanted`).
 """
 
 from __future__ import annotations
@@ -14,9 +15,23 @@ import math
 import sys
 import time
 
-__all__ = ["hms", "ProgressBar", "StepProgress", "SweepProgress"]
+__all__ = ["progress_wanted", "hms", "ProgressBar", "StepProgress", "SweepProgress"]
 
 _BAR_WIDTH = 24
+
+
+def progress_wanted(quiet=False, forced=False, stream=None):
+    """Whether a command line shows progress on ``stream`` (default ``sys.stderr``).
+
+    Never with ``quiet``; always with ``forced`` (``--progress``); otherwise only on a
+    terminal, so that redirected output holds the results alone.
+    """
+    if quiet:
+        return False
+    if forced:
+        return True
+    stream = sys.stderr if stream is None else stream
+    return bool(getattr(stream, "isatty", lambda: False)())
 
 
 def hms(seconds):

@@ -217,7 +217,7 @@ def test_module_entry_point_runs():
     (["simulate", "--twist-periods", "-1"], "-1.0"),
     (["simulate", "--direction", "0"], "choice: 0"),
     (["info", "--phi0", "nan"], "nan"),
-    (["simulate", "--out", "/no/such/dir/run.csv"], "/no/such/dir"),
+    (["simulate", "--out", "/proc/no-such-dir/run.csv"], "/proc/no-such-dir/run.csv"),
     (["simulate", "--plot", "run.xyz"], "'xyz'"),
 ])
 def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys):
@@ -416,17 +416,23 @@ def test_simulate_failure_after_full_periods_reports_them(tmp_path, capsys, fake
     assert read_csv(out)[1].shape[0] == 14
 
 
-def test_progress_lines_when_not_a_tty(tmp_path, capsys, fake):
+def test_progress_lines_when_not_a_tty_only_with_progress(tmp_path, capsys, fake):
+    """stderr not a terminal: no progress by default (redirected output holds the
+    results alone), occasional whole lines with --progress, none with --quiet."""
     out = tmp_path / "r.csv"
     argv = ["simulate", "--design", "unidirectional", "--nx", "6", "--ny", "1",
             "--steps-per-period", "10", "--cycles", "3", "--out", str(out)]
     assert main(argv) == 0
+    assert capsys.readouterr().err == ""
+    assert main(argv + ["--progress"]) == 0
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if "step " in ln and "ETA" in ln]
     assert 5 <= len(lines) <= 11                       # occasional: each 10 % at most
     assert "step 30/30" in lines[-1] and "\r" not in err
     assert main(argv + ["--quiet"]) == 0
     assert capsys.readouterr().err == ""
+    assert main(argv + ["--quiet", "--progress"]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
 
 
 def test_solver_warnings_are_counted_not_repeated(tmp_path, capsys, fake, monkeypatch):

@@ -42,12 +42,34 @@ def no_solver(monkeypatch):
 
 # ------------------------------------------------------ 1. outputs checked first
 
-@pytest.mark.parametrize("path", ["/proc/x.csv", "/nonexistent-dir/x.csv"])
+@pytest.mark.parametrize("path", ["/proc/x.csv", "/proc/no-such-dir/x.csv"])
 def test_unwritable_out_is_refused_before_any_step(path, capsys, no_solver):
     assert main(["simulate", *TINY, "--out", path]) == 2
     err = capsys.readouterr().err
-    assert "--out" in err and path in err
+    assert "--out" in err and path in err and "cannot write into '/proc'" in err
     assert not os.path.exists(path)
+
+
+@pytest.mark.parametrize("opt, name", [("--out", "run.csv"), ("--plot", "run.png")])
+def test_an_output_under_a_file_is_refused_as_such(opt, name, tmp_path, capsys, no_solver):
+    """A path whose parent is a file: the message says so (not "does not exist")."""
+    blocker = tmp_path / "results"
+    blocker.write_text("x")
+    path = blocker / "sub" / name
+    assert main(["simulate", *TINY, opt, str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"argument {opt}: " in err and str(path) in err
+    assert f"{str(blocker)!r} is a file, not a directory" in err
+    assert "does not exist" not in err and blocker.read_text() == "x"
+
+
+def test_missing_output_directories_are_created(tmp_path, capsys):
+    """simulate creates the directories of --out and --plot, as sweep and the demo do."""
+    out = tmp_path / "new" / "deeper" / "run.csv"
+    png = tmp_path / "figs" / "run.png"
+    assert main(["simulate", "--design", "unidirectional", *TINY, "--out", str(out),
+                 "--plot", str(png)]) == 0
+    assert out.read_text().startswith("t_s,") and png.stat().st_size > 0
 
 
 def test_out_and_plot_naming_one_file_are_refused(tmp_path, capsys, no_solver):
@@ -374,7 +396,8 @@ def test_a_cut_first_step_reports_its_progress():
 
 def test_cli_progress_moves_during_a_cut_first_step(tmp_path, capsys):
     code = main(["simulate", "--nx", "6", "--ny", "1", "--steps-per-period", "8",
-                 "--cycles", "1", "--twist-periods", "1", "--out", str(tmp_path / "x.csv")])
+                 "--cycles", "1", "--twist-periods", "1", "--out", str(tmp_path / "x.csv"),
+                 "--progress"])
     assert code == 0
     err = capsys.readouterr().err
     assert "(sub-steps of step 1)" in err

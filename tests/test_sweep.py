@@ -261,7 +261,9 @@ def test_cli_unwritable_out_exits_2_before_any_point(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert main(["sweep", str(spec), "--out", str(blocker / "out")]) == 2
-    assert "is not a directory" in capsys.readouterr().err
+    assert f"{str(blocker)!r} is a file, not a directory" in capsys.readouterr().err
+    assert main(["sweep", str(spec), "--out", str(blocker)]) == 2
+    assert f"{str(blocker)!r} is a file, not a directory" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------- running

@@ -11,7 +11,7 @@ import argparse
 
 from ..params import VARIABLE, VARIABLES, SwimmerParameters
 
-__all__ = ["HelpFormatter", "add_parameter_options", "build_params", "parameter_error",
+__all__ = ["HelpFormatter", "add_parameter_options", "add_progress_options", "build_params", "parameter_error",
            "fmt_default", "DEFAULTS"]
 
 DEFAULTS = {v.name: v.default for v in VARIABLES}
@@ -83,6 +83,22 @@ def add_parameter_options(p):
         if v.group == "numerical" and v.kind is str:
             g.add_argument(v.cli_option, choices=v.choices, dest=v.name,
                            help=f"{v.description} (default {v.default})")
+
+
+def add_progress_options(g):
+    """``--quiet`` and ``--progress`` (one or the other) on the parser or group ``g``.
+
+    Progress goes to stderr, on a terminal by default only: a log or a pipe gets
+    the command's output alone unless ``--progress`` asks for the lines too
+    (:func:`swimmer_fmu._progress.progress_wanted`).
+    """
+    x = g.add_mutually_exclusive_group()
+    x.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (default: progress only when stderr is a "
+                        "terminal)")
+    x.add_argument("--progress", action="store_true",
+                   help="progress on stderr even when it is not a terminal, as whole lines "
+                        "(for a log file; default: only on a terminal)")
 
 
 def parameter_error(parser, exc):

@@ -3,23 +3,72 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import re
 
 from .. import __version__
 from . import info, resistance, simulate
 from .options import HelpFormatter
 
-__all__ = ["build_parser"]
+__all__ = ["Parser", "build_parser"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser that also takes negative numbers in exponent form as values
-    (``--phi0 -1e-3``); plain argparse reads those as unknown options."""
+def _closest(word, candidates):
+    """The closest of ``candidates`` to ``word`` (difflib's ratio >= 0.6), or None."""
+    close = difflib.get_close_matches(word, list(candidates), n=1)
+    return close[0] if close else None
+
+
+class Parser(argparse.ArgumentParser):
+    """The ArgumentParser of the command lines (its subparsers are made of it too).
+
+    - Prefixes of options are not taken for the option (``allow_abbrev`` off):
+      ``--cycle`` is refused rather than read as ``--cycles``, so that a typo never
+      becomes a silent other setting, and adding an option never changes what an
+      old command means.
+    - An unknown option is reported with the usage of the command it was given to,
+      and the closest option of that command (``did you mean --cycles?``); a
+      mistyped command or choice gets the closest one too.
+    - Negative numbers in exponent form are values (``--phi0 -1e-3``); plain
+      argparse reads those as unknown options.
+    """
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(
             r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+        self.subcommands = {}
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(repr, action.choices))
+            close = _closest(value, map(str, action.choices)) if isinstance(value, str) else None
+            hint = f"; did you mean {close!r}?" if close else ""
+            raise argparse.ArgumentError(
+                action, f"invalid choice: {value!r}{hint} (choose from {choices})")
+
+    def parse_args(self, args=None, namespace=None):
+        args, extras = self.parse_known_args(args, namespace)
+        if extras:
+            command = self.subcommands.get(getattr(args, "command", None), self)
+            command.unrecognized(extras)
+        return args
+
+    def unrecognized(self, extras):
+        """Report ``extras`` (arguments nobody took) as this parser's usage error."""
+        hints = []
+        for word in extras:
+            if word.startswith("-") and not self._negative_number_matcher.match(word):
+                name = word.split("=", 1)[0]
+                close = _closest(name, self._option_string_actions)
+                if close:
+                    hints.append((name, close))
+        if len(hints) == 1:
+            hint = f"; did you mean {hints[0][1]}?"
+        else:
+            hint = "".join(f"; {name}: did you mean {close}?" for name, close in hints)
+        self.error("unrecognized arguments: " + " ".join(extras) + hint)
 
 
 def build_parser():
@@ -28,13 +77,14 @@ def build_parser():
     Each command's handler is its parser's ``handler`` default, called as
     ``handler(args, subparser)`` and returning the exit code.
     """
-    parser = _Parser(
+    parser = Parser(
         prog="python -m swimmer_fmu", formatter_class=HelpFormatter,
         description="Chirality-induced swimming of a partially magnetic flexible film "
                     "in Stokes flow.",
         epilog="Run 'python -m swimmer_fmu COMMAND --help' for the options of a command.\n"
                "Exit codes: 0 ok, 1 solver failure (partial results written), "
-               "2 usage error, 130 interrupted.")
+               "2 usage error, 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM "
+               "(partial results written).")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     from ..sweep import add_subparser as add_sweep   # the sweep engine owns its command

@@ -18,9 +18,11 @@ import warnings
 from dataclasses import dataclass
 
 from .._files import output_file_problem
-from .._progress import StepProgress
+from .._progress import StepProgress, progress_wanted
 from ..protocol import Protocol, Stage, default_twist_periods, run_protocol
-from .options import HelpFormatter, add_parameter_options, build_params, parameter_error
+from .interrupt import stop_on_signals
+from .options import (HelpFormatter, add_parameter_options, add_progress_options, build_params,
+                      parameter_error)
 
 __all__ = ["add_subparser"]
 
@@ -58,9 +60,7 @@ def add_subparser(sub):
     g.add_argument("--plot", metavar="PNG",
                    help="also write a 2 x 2 summary figure; format from the suffix "
                         "(path, default: no figure)")
-    g.add_argument("--quiet", action="store_true",
-                   help="no progress on stderr (default: a progress bar on a terminal, "
-                        "occasional lines otherwise)")
+    add_progress_options(g)
     p.set_defaults(handler=_cmd_simulate)
     return p
 
@@ -134,15 +134,17 @@ class _Run:
     crash: str | None = None  # traceback of an unexpected solver error
 
 
-def _run(sim, protocol, quiet):
-    """Run ``protocol`` on ``sim`` with progress on stderr; never raises for a failure."""
+def _run(sim, protocol, show_progress, stop):
+    """Run ``protocol`` on ``sim``, progress on stderr if ``show_progress``; never raises
+    for a failure. ``stop``
+    (:class:`~.interrupt.Interruption`) tells which signal interrupted it."""
     from .. import solver
 
     p = sim.params
     spp = p.steps_per_period
     twist_steps = protocol.static_steps(spp)
     total = twist_steps + protocol.cycles * spp
-    progress = StepProgress(total, enabled=not quiet)
+    progress = StepProgress(total, enabled=show_progress)
     rec = solver.Recorder(sim)
 
     def on_stage(stage):
@@ -174,7 +176,7 @@ def _run(sim, protocol, quiet):
         except solver.SwimmerConvergenceError as exc:
             run.error, run.status = exc, 1
         except KeyboardInterrupt:
-            run.error, run.status = "interrupted (Ctrl-C)", 130
+            run.error, run.status = f"interrupted ({stop.name})", stop.exit_code
         except Exception as exc:  # a solver bug must not lose the run either
             run.error, run.status = f"unexpected solver error {type(exc).__name__}: {exc}", 1
             run.crash = traceback.format_exc()
@@ -195,8 +197,18 @@ def _cmd_simulate(args, parser):
         parameter_error(parser, exc)
     except MemoryError as exc:
         parser.error(f"arguments --nx/--ny: {exc}")
-    run = _run(sim, protocol, args.quiet)
+    # from here a signal only stops the run: what was computed is still written
+    with stop_on_signals() as stop:
+        run = _run(sim, protocol, progress_wanted(args.quiet, args.progress), stop)
+        _write_and_report(args, parser, sim, protocol, run)
+    return run.status
 
+
+def _write_and_report(args, parser, sim, protocol, run):
+    """The CSV (and figure) of ``run``, the summary on stdout, what stopped it on stderr."""
+    for path in (args.out, args.plot):    # missing directories are created, as sweep does
+        if path is not None and os.path.dirname(path):
+            os.makedirs(os.path.dirname(path), exist_ok=True)
     series = run.rec.result()   # everything recorded, partial if the run stopped early
     series.to_csv(args.out)
     plot_note = None
@@ -210,7 +222,6 @@ def _cmd_simulate(args, parser):
         t = series.t
         print(f"{parser.prog}: error: {run.error}; wrote the {len(t)} rows computed up to "
               f"t = {t[-1]:.6g} s to {args.out}", file=sys.stderr)
-    return run.status
 
 
 # ------------------------------------------------------------------ reports

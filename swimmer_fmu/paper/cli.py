@@ -7,6 +7,10 @@ import json
 import sys
 
 from .. import sweep as _sweep
+from .._progress import progress_wanted
+from ..cli.interrupt import stop_on_signals
+from ..cli.options import add_progress_options
+from ..cli.parser import Parser
 from .data import make_figure
 from .figures import FIGURES
 
@@ -31,14 +35,15 @@ _EPILOG = (
     "  mesh  quick against full settings on 3b and 6a (and two 40x8 runs)\n"
     "  onset bidirectional static twist against Mn on three meshes, with\n"
     "        closed-form strip torsion (why 6a saturates where it does)\n"
-    "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error, "
-    "130 interrupted (run again to resume).")
+    "exit codes: 0 ok, 1 some points failed (drawn without them), 2 usage error,\n"
+    "130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM (the finished runs are\n"
+    "kept under DIR/runs with their table DIR/runs/fig<FIGURE>.csv: run again to resume).")
 
 
 def build_parser():
     """The argument parser of :func:`main` (its ``--help`` is the command's manual)."""
-    ap = argparse.ArgumentParser(prog=_PROG, description=_DESCRIPTION, epilog=_EPILOG,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = Parser(prog=_PROG, description=_DESCRIPTION, epilog=_EPILOG,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("figure", choices=list(FIGURES) + ["all"],
                     help="figure to make, or all of them (no default)")
     ap.add_argument("--quick", action="store_true",
@@ -51,13 +56,13 @@ def build_parser():
                     help="local worker processes (>= 1; default: the CPUs available)")
     ap.add_argument("--scheduler", metavar="ADDRESS",
                     help="Dask scheduler address to run the points on (default: local)")
-    ap.add_argument("--quiet", action="store_true", help="no progress (default: progress)")
+    add_progress_options(ap)
     return ap
 
 
 def main(argv=None):
     """``python -m swimmer_fmu.paper``; returns the exit code (0 ok, 1 failed points, 2 usage,
-    130 interrupted)."""
+    130 interrupted by SIGINT, 143 by SIGTERM)."""
     ap = build_parser()
     try:
         args = ap.parse_args(argv)
@@ -69,18 +74,27 @@ def main(argv=None):
               file=sys.stderr)
         return 2
     names = list(FIGURES) if args.figure == "all" else [args.figure]
+    with stop_on_signals() as stop:
+        return _make(ap, args, names, stop)
+
+
+def _make(ap, args, names, stop):
+    """Make the figures ``names``; the exit code (``stop`` tells which signal stopped it)."""
     status = 0
     for name in names:
         try:
             data, png, csv_path = make_figure(
                 name, args.quick, args.out, workers=args.workers, scheduler=args.scheduler,
-                progress=_sweep.SweepProgress(enabled=not args.quiet))
+                progress=_sweep.SweepProgress(enabled=progress_wanted(args.quiet,
+                                                                      args.progress)))
         except (ValueError, RuntimeError) as exc:
             print(f"{ap.prog}: error: {exc}", file=sys.stderr)
             return 2
         except KeyboardInterrupt:
-            print(f"{ap.prog}: interrupted; run it again to resume", file=sys.stderr)
-            return 130
+            print(f"{ap.prog}: interrupted by {stop.name} in fig. {name}: the finished runs "
+                  f"are kept in {args.out}/runs; run the same command again to resume",
+                  file=sys.stderr)
+            return stop.exit_code
         print(f"fig. {name}: {png}, {csv_path}"
               + (f"  ({len(data.failed)} point(s) failed, left out)" if data.failed else ""))
         for rec in data.failed:

@@ -8,13 +8,14 @@ prints a summary of the points.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import sys
 
 from .._files import output_dir_problem
-from .._progress import SweepProgress
+from .._progress import SweepProgress, progress_wanted
+from ..cli.interrupt import stop_on_signals
+from ..cli.options import add_progress_options
 from .spec import SpecError, load_spec
 from .store import run_sweep
 
@@ -56,7 +57,9 @@ def add_subparser(subparsers):
         "sweep", help="run a resumable parallel parameter sweep (one JSON per point)",
         description=_SWEEP_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="exit codes: 0 every point finished, 1 some failed (or did not run), 2 bad "
-               "spec or option, 130 interrupted (finished points are kept).\n"
+               "spec or option, 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM\n"
+               "(on either signal the workers are ended, the finished points kept and "
+               "results.csv written).\n"
                "example:\n  python -m swimmer_fmu sweep spec.json --out results --workers 2")
     p.add_argument("spec", metavar="SPEC.json", help="the sweep spec (JSON file path; no "
                    "default)")
@@ -71,31 +74,9 @@ def add_subparser(subparsers):
                         "on the workers; default: local processes)")
     p.add_argument("--retry-failed", action="store_true",
                    help="run the points recorded as failed again (default: keep them)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress on stderr (default: progress bar)")
+    add_progress_options(p)
     p.set_defaults(handler=_cmd_sweep)
     return p
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM (a job manager's kill) stops the sweep as Ctrl-C does: the finished
-    points are kept and the workers ended. Outside the main thread signals are left
-    alone."""
-    import signal
-
-    def _terminate(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, _terminate)
-    except ValueError:               # not the main thread
-        previous = None
-    try:
-        yield
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 def _cmd_sweep(args, parser):
@@ -111,18 +92,21 @@ def _cmd_sweep(args, parser):
     problem = output_dir_problem(args.out)
     if problem:
         parser.error(f"argument --out: {problem}")
-    with _sigterm_as_interrupt():
+    # SIGINT and SIGTERM stop the sweep alike: run_sweep ends the workers, keeps the
+    # finished points and writes results.csv; the signal only sets the exit code
+    with stop_on_signals() as stop:
         try:
             summary = run_sweep(sweep, args.out, workers=args.workers,
                                 scheduler=args.scheduler, retry_failed=args.retry_failed,
-                                progress=SweepProgress(enabled=not args.quiet))
+                                progress=SweepProgress(enabled=progress_wanted(
+                                    args.quiet, args.progress)))
         except RuntimeError as exc:      # Dask missing or unreachable
             parser.error(f"argument --scheduler: {exc}")
-    _print_summary(args, sweep, summary)
-    return summary.exit_code
+        _print_summary(args, sweep, summary, parser.prog, stop.name)
+    return stop.exit_code if summary.interrupted else summary.exit_code
 
 
-def _print_summary(args, sweep, summary):
+def _print_summary(args, sweep, summary, prog, signal_name):
     ok = sum(r is not None and r["status"] == "ok" for r in summary.records)
     failed = summary.failed
     print(f"sweep {args.spec}: {len(sweep)} points: {ok} ok, {len(failed)} failed, "
@@ -136,5 +120,7 @@ def _print_summary(args, sweep, summary):
               "this spec (an earlier spec or package version); kept, not in results.csv")
     print(f"results: {os.path.join(args.out, 'results.csv')}")
     if summary.interrupted:
-        print("interrupted: run the same command again to finish the remaining points",
+        done = sum(r is not None for r in summary.records)
+        print(f"{prog}: interrupted by {signal_name}: {done} of {len(sweep)} points finished "
+              f"and kept in {args.out}; run the same command again to finish the rest",
               file=sys.stderr)
