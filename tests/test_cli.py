@@ -13,9 +13,13 @@ import csv
 import io
 import json
 import math
+import os
+import pathlib
 import re
+import signal
 import subprocess
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -26,6 +30,7 @@ from swimmer_fmu.cli import main
 from swimmer_fmu.mesh import film_mesh
 from swimmer_fmu.params import SwimmerParameters
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 CSV_HEADER = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
               "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
 TINY = ["--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "1", "--quiet"]
@@ -224,6 +229,94 @@ def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error:" in err and needle in err, err
+
+
+@pytest.mark.parametrize("argv, usage, message", [
+    (["simulate", "--cycle", "3"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --cycle 3; did you mean --cycles?"),
+    (["simulate", "--twist-period", "1"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --twist-period 1; did you mean --twist-periods?"),
+    (["simulate", "--cycles=2", "--plto=x.png"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --plto=x.png; did you mean --plot?"),
+    (["info", "--fluid-numbr", "3", "--jsn"], "usage: python -m swimmer_fmu info ",
+     "unrecognized arguments: --fluid-numbr 3 --jsn; --fluid-numbr: did you mean "
+     "--fluid-number?; --jsn: did you mean --json?"),
+    (["resistance", "--refin", "2"], "usage: python -m swimmer_fmu resistance ",
+     "unrecognized arguments: --refin 2; did you mean --refine?"),
+    (["sweep", "s.json", "--out", "d", "--retry"], "usage: python -m swimmer_fmu sweep ",
+     "unrecognized arguments: --retry; did you mean --retry-failed?"),
+    (["simulate", "--xyz"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --xyz\n"),
+    (["simulat", "--cycles", "2"], "usage: python -m swimmer_fmu [-h]",
+     "argument COMMAND: invalid choice: 'simulat'; did you mean 'simulate'? (choose from "
+     "'simulate', 'resistance', 'info', 'sweep')"),
+    (["info", "--design", "bidirectionl"], "usage: python -m swimmer_fmu info ",
+     "argument --design: invalid choice: 'bidirectionl'; did you mean 'bidirectional'?"),
+])
+def test_unknown_options_get_the_commands_usage_and_a_suggestion(argv, usage, message,
+                                                                capsys):
+    """A typo is reported with the usage of the command it was given to (not the
+    top level's) and the closest option or choice of that command; no prefix is
+    taken for an option (``--cycle`` is not ``--cycles``), so none runs anything."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(usage), err
+    assert message in err, err
+
+
+def test_every_parser_refuses_abbreviations():
+    parser = cli.build_parser()
+    from swimmer_fmu.paper.cli import build_parser as paper_parser
+
+    parsers = [parser, paper_parser(), *parser.subcommands.values()]
+    assert len(parsers) == 6
+    assert all(p.allow_abbrev is False for p in parsers)
+
+
+@pytest.mark.parametrize("sig, code, name", [(signal.SIGINT, 130, "Ctrl-C (SIGINT)"),
+                                              (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_stops_simulate_and_keeps_the_rows(sig, code, name, tmp_path):
+    """SIGINT or SIGTERM sent to a running ``simulate``: it stops at once with 128 +
+    the signal's number, writes the rows computed so far (a whole CSV) and says so in
+    one line on stderr after its progress; the summary says it stopped early."""
+    out = tmp_path / "sub" / "run.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swimmer_fmu", "simulate", "--design", "unidirectional",
+         "--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "20",
+         "--out", str(out), "--progress"],
+        cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    try:
+        seen = []
+        while not re.search(r" step [1-9]\d*/160 ", seen[-1] if seen else ""):
+            seen.append(proc.stderr.readline())      # lines at each 10 % of a step, of the run
+            assert seen[-1], seen                    # or each minute: some steps are done
+        assert seen[1].startswith("rotating: 20 periods"), seen
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == code, stderr
+    header, data = read_csv(out)
+    assert header == CSV_HEADER and 2 <= data.shape[0] < 161
+    assert np.all(np.diff(data[:, 0]) > 0)
+    last = stderr.splitlines()[-1]
+    assert re.fullmatch(rf"python -m swimmer_fmu simulate: error: interrupted by "
+                        rf"{re.escape(name)}; "
+                        rf"wrote the {data.shape[0]} rows computed up to t = \S+ s to "
+                        rf"{re.escape(str(out))}", last), last
+    assert "Traceback" not in stderr
+    assert "(STOPPED EARLY)" in parse_results(stdout)["completed"]
+
+
+def test_the_module_reports_a_typo_with_exit_2():
+    r = subprocess.run([sys.executable, "-m", "swimmer_fmu", "simulate", "--cycle", "3"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.startswith("usage: python -m swimmer_fmu simulate ")
+    assert r.stderr.endswith("error: unrecognized arguments: --cycle 3; did you mean "
+                             "--cycles?\n")
 
 
 def test_negative_exponent_values_are_values(capsys):

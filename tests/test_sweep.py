@@ -9,6 +9,7 @@ import csv
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -425,6 +426,78 @@ def test_resume_after_kill_recomputes_nothing(one_worker, tmp_path):
     assert again.exit_code == 1                       # the failed point stays failed
 
 
+def _wait_for(predicate, proc, what, timeout=120):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, f"{what} within {timeout} s"
+        time.sleep(0.02)
+
+
+def _group_alive(pgid):
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("sig, code, name, to_group", [
+    (signal.SIGINT, 130, "Ctrl-C (SIGINT)", True),      # a terminal's Ctrl-C: the group
+    (signal.SIGTERM, 143, "SIGTERM", False),            # kill PID / a job manager
+])
+def test_a_signal_stops_the_sweep_keeping_the_finished_points(sig, code, name, to_group,
+                                                              tmp_path):
+    """SIGINT or SIGTERM sent to a running command-line sweep once a point is written:
+    it stops within seconds with 128 + the signal's number, ends its worker
+    processes, keeps the finished point files as they are, writes results.csv with
+    them ('pending' for the rest) and says so in one line on stderr."""
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(SPEC))
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "swimmer_fmu", "sweep", str(spec), "--out",
+                             str(out), "--workers", "2"], cwd=ROOT, env=env,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: list(out.glob("point-*.json")), proc, "a point finished")
+        t0 = time.monotonic()
+        if to_group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=30)
+        stop_time = time.monotonic() - t0
+        deadline = time.monotonic() + 10        # the workers end with the sweep
+        while _group_alive(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _group_alive(proc.pid), "a worker process outlived the sweep"
+    finally:
+        if _group_alive(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == code, stderr
+    assert stop_time < 10, stop_time
+    lines = stderr.splitlines()
+    assert len(lines) == 1, stderr                   # no traceback, progress off (a pipe)
+    kept = {f.name for f in out.glob("point-*.json")}
+    assert 1 <= len(kept) < N_POINTS
+    assert re.fullmatch(rf"python -m swimmer_fmu sweep: interrupted by {re.escape(name)}: "
+                        rf"{len(kept)} of {N_POINTS} points finished and kept in "
+                        rf"{re.escape(str(out))}; run the same command again to finish the "
+                        r"rest", lines[0]), lines[0]
+    assert f"{N_POINTS} points: " in stdout
+    with open(out / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["key"] for r in rows] == [pt.key for pt in sw.load_spec(SPEC).points]
+    done = {r["key"] for r in rows if r["status"] != "pending"}
+    assert done == {n[6:-5] for n in kept}
+    assert not list(out.glob(".*.tmp"))               # no half-written file left
+    for f in out.glob("point-*.json"):                # each record whole
+        assert json.loads(f.read_text())["key"] == f.name[6:-5]
+
+
 def test_changed_point_is_not_mistaken_for_a_finished_one(one_worker, tmp_path):
     d1, first = one_worker
     import shutil
@@ -449,7 +522,8 @@ def test_changed_point_is_not_mistaken_for_a_finished_one(one_worker, tmp_path):
 def test_cli_sweep_runs_and_reports(tmp_path, capsys):
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps({"base": dict(TINY, nx=6, ny=1), "points": [{}, FAILING]}))
-    code = main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1"])
+    code = main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1",
+                 "--progress"])
     cap = capsys.readouterr()
     assert code == 1
     assert "2 points: 1 ok, 1 failed" in cap.out

@@ -14,9 +14,19 @@ __all__ = ["Parser", "build_parser"]
 
 
 def _closest(word, candidates):
-    """The closest of ``candidates`` to ``word`` (difflib's ratio >= 0.6), or None."""
-    close = difflib.get_close_matches(word, list(candidates), n=1)
-    return close[0] if close else None
+    """The candidate ``word`` most likely meant, or None.
+
+    The shortest candidate that ``word`` begins (an abbreviation, which is refused),
+    else the closest by difflib's ratio (>= 0.6) with the leading dashes left out:
+    counted in, they would make ``--xyz`` "close" to ``--ny``.
+    """
+    candidates = list(candidates)
+    prefixed = sorted((c for c in candidates if c.startswith(word) and c != word), key=len)
+    if prefixed:
+        return prefixed[0]
+    bare = {c.lstrip("-"): c for c in candidates}
+    close = difflib.get_close_matches(word.lstrip("-"), list(bare), n=1)
+    return bare[close[0]] if close else None
 
 
 class Parser(argparse.ArgumentParser):

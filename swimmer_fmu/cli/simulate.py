@@ -176,7 +176,7 @@ def _run(sim, protocol, show_progress, stop):
         except solver.SwimmerConvergenceError as exc:
             run.error, run.status = exc, 1
         except KeyboardInterrupt:
-            run.error, run.status = f"interrupted ({stop.name})", stop.exit_code
+            run.error, run.status = f"interrupted by {stop.name}", stop.exit_code
         except Exception as exc:  # a solver bug must not lose the run either
             run.error, run.status = f"unexpected solver error {type(exc).__name__}: {exc}", 1
             run.crash = traceback.format_exc()
