@@ -178,6 +178,22 @@ def test_help_mentions_every_option_with_a_default(command, capsys):
         assert "default" in action.help, f"{command} {opt}: help gives no default"
 
 
+@pytest.mark.parametrize("argv", [["--help"], ["simulate", "--help"], ["sweep", "--help"],
+                                  "paper"])
+def test_help_gives_the_progress_options_and_the_signal_exit_codes(argv, capsys):
+    if argv == "paper":
+        from swimmer_fmu.paper.cli import main as paper_main
+
+        assert paper_main(["--help"]) == 0
+    else:
+        assert main(argv) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "130 interrupted by Ctrl-C (SIGINT)" in text and "143 stopped by SIGTERM" in text
+    if argv != ["--help"]:
+        assert "--progress" in text and "--quiet" in text
+        assert "not a terminal" in text
+
+
 def test_help_states_units_of_physical_options():
     helps = {opt: a.help for a, opt in _options(cli.build_parser().subcommands["simulate"])}
     for opt, unit in [("--length", "m,"), ("--youngs-modulus", "Pa,"), ("--viscosity", "Pa s,"),
@@ -308,6 +324,57 @@ def test_a_signal_stops_simulate_and_keeps_the_rows(sig, code, name, tmp_path):
                         rf"{re.escape(str(out))}", last), last
     assert "Traceback" not in stderr
     assert "(STOPPED EARLY)" in parse_results(stdout)["completed"]
+
+
+def _header(path):
+    with open(path, newline="") as fh:
+        return next(csv.reader(fh))
+
+
+def _doc_columns(text, start, end):
+    """The backticked names in ``text`` between ``start`` and ``end``, in order, once each,
+    less the values the docs quote for a column (status and flag values)."""
+    i = text.index(start) + len(start)
+    part = text[i:text.index(end, i)]
+    names = []
+    for name in re.findall(r"`([^`]+)`", part):
+        if name not in names and name not in ("ok", "failed", "pending", "True", "False"):
+            names.append(name)
+    return names
+
+
+def test_csv_headers_follow_one_convention_and_match_the_docs(tmp_path, fake, capsys):
+    """The header of every CSV the command lines write (simulate's time series, the
+    sweep's results.csv, a paper figure's CSV), read from files the code wrote, is
+    ``name_unit`` (no "/") and is the list its documentation gives: simulate's --help,
+    docs/sweep.md, docs/paper.md."""
+    from swimmer_fmu import paper
+    from swimmer_fmu import sweep as sw
+
+    docs = ROOT / "docs"
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--design", "unidirectional", *TINY, "--out", str(out)]) == 0
+    simulate_header = _header(out)
+    help_text = cli.build_parser().subcommands["simulate"].description
+    listed = re.search(r"columns\s+(.*?);", help_text, re.S).group(1)
+    assert simulate_header == [c.strip() for c in listed.replace("(centroid)", "").split(",")]
+
+    sweep = sw.load_spec({"base": {"design": "unidirectional", "nx": 4, "ny": 1},
+                          "points": [{}]})
+    path = sw.write_results_csv(sw.SweepSummary(sweep, str(tmp_path), [None]))
+    sweep_header = _header(path)
+    documented = _doc_columns((docs / "sweep.md").read_text(), "`DIR/results.csv`:",
+                              "Every CSV the package writes")
+    assert sweep_header == documented                            # nothing swept here
+    assert documented[:3] == ["index", "key", "status"]
+
+    _, _, csv_path = paper.make_figure("10", quick=True, out=tmp_path / "paper")
+    paper_header = _header(csv_path)
+    assert paper_header == _doc_columns((docs / "paper.md").read_text(),
+                                        "Each figure's CSV has the columns", ": one row per")
+    for header in (simulate_header, sweep_header, paper_header):
+        for name in header:
+            assert re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", name), name
 
 
 def test_the_module_reports_a_typo_with_exit_2():

@@ -350,3 +350,51 @@ def test_figure_csv_is_replaced_whole(tmp_path):
     assert written.count("\n") == 52
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig10_quick.csv",
                                                           "fig10_quick.png"]
+
+
+def test_quick_figure_stops_on_sigterm_keeping_its_runs(tmp_path):
+    """SIGTERM sent to ``python -m swimmer_fmu.paper`` once a run is stored: exit 143
+    within seconds, one line on stderr, the finished runs kept with their table
+    (runs/fig3b_quick.csv, the rest 'pending'), no figure drawn from half the data."""
+    import os
+    import pathlib
+    import re
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    runs = tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "swimmer_fmu.paper", "3b", "--quick",
+                             "--out", str(tmp_path), "--workers", "1"], cwd=root,
+                            env=dict(os.environ, PYTHONPATH=str(root)),
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(runs.glob("point-*.json")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no run finished within 180 s"
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=30)
+        assert time.monotonic() - t0 < 10
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    assert proc.returncode == 143, stderr
+    assert re.fullmatch(r"python -m swimmer_fmu.paper: interrupted by SIGTERM in fig. 3b: the "
+                        rf"finished runs are kept in {re.escape(str(tmp_path))}/runs; run the "
+                        r"same command again to resume\n", stderr), stderr
+    with open(runs / "fig3b_quick.csv", newline="") as fh:
+        status = [r["status"] for r in csv.DictReader(fh)]
+    kept = len(list(runs.glob("point-*.json")))
+    assert status.count("ok") + status.count("failed") == kept >= 1
+    assert status.count("pending") == len(status) - kept > 0
+    assert not (tmp_path / "fig3b_quick.png").exists()
+    assert not (tmp_path / "fig3b_quick.csv").exists()

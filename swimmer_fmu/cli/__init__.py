@@ -20,8 +20,10 @@ Subcommands
     A resumable parallel parameter sweep, one JSON per point.
 
 Exit codes: 0 success, 1 solver failure (partial results written), 2 usage
-error (bad option or value; the message names it), 130 interrupted (partial
-results written).
+error (bad option or value; the message names it, and a mistyped option the
+closest one), 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM (partial
+results written; :mod:`.interrupt`). Progress goes to stderr, on a terminal only
+unless ``--progress`` asks for it.
 
 Only the public API is called (``SwimmerParameters``, ``Swimmer``, ``Recorder``,
 ``film_mesh``, ``resistance_matrix``); no physics lives here. The heavy modules
@@ -41,8 +43,8 @@ def main(argv=None):
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code.
 
     Never raises ``SystemExit``: ``--help`` and ``--version`` return 0, usage
-    errors (reported on stderr by argparse) return 2, a solver failure 1, an
-    interruption 130. ``python -m swimmer_fmu`` passes the code to ``sys.exit``.
+    errors (reported on stderr by argparse) return 2, a solver failure 1, SIGINT
+    130, SIGTERM 143. ``python -m swimmer_fmu`` passes the code to ``sys.exit``.
     """
     parser = build_parser()
     try:

@@ -38,8 +38,13 @@ def add_subparser(sub):
             "Writes one CSV row per time step from t = 0 (twisting stage included), columns\n"
             "t_s, x_m, y_m, z_m (centroid), vx_m_s, vy_m_s, vz_m_s, Bx_T, By_T, Bz_T,\n"
             "theta_max_rad, phase_lag_rad; prints a summary. If the solver fails, the rows\n"
-            "computed so far are written and the exit code is 1."),
-        epilog="examples:\n"
+            "computed so far are written and the exit code is 1. Missing directories of\n"
+            "--out and --plot are created."),
+        epilog="exit codes: 0 ok, 1 solver failure, 2 usage error, 130 interrupted by Ctrl-C "
+               "(SIGINT),\n143 stopped by SIGTERM; on a failure or a signal the rows computed "
+               "so far are\nwritten (and the figure), and the summary says where the run "
+               "stopped.\n"
+               "examples:\n"
                "  python -m swimmer_fmu simulate --design bidirectional --out run.csv "
                "--plot run.png\n"
                "  python -m swimmer_fmu simulate --design unidirectional --fluid-number 2 "
