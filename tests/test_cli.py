@@ -266,6 +266,8 @@ def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys):
     (["simulat", "--cycles", "2"], "usage: python -m swimmer_fmu [-h]",
      "argument COMMAND: invalid choice: 'simulat'; did you mean 'simulate'? (choose from "
      "'simulate', 'resistance', 'info', 'sweep')"),
+    (["--verson"], "usage: python -m swimmer_fmu [-h]",
+     "unrecognized arguments: --verson; did you mean --version?"),
     (["info", "--design", "bidirectionl"], "usage: python -m swimmer_fmu info ",
      "argument --design: invalid choice: 'bidirectionl'; did you mean 'bidirectional'?"),
 ])

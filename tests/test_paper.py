@@ -398,3 +398,16 @@ def test_quick_figure_stops_on_sigterm_keeping_its_runs(tmp_path):
     assert status.count("pending") == len(status) - kept > 0
     assert not (tmp_path / "fig3b_quick.png").exists()
     assert not (tmp_path / "fig3b_quick.csv").exists()
+
+
+def test_a_mistyped_option_or_figure_gets_a_suggestion(capsys):
+    """The paper's command takes no abbreviation and names the closest option or
+    figure, with its own usage (exit 2, nothing run)."""
+    assert paper.main(["3b", "--quik"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: python -m swimmer_fmu.paper ")
+    assert "unrecognized arguments: --quik; did you mean --quick?" in err
+    assert paper.main(["3b", "--work", "2"]) == 2
+    assert "unrecognized arguments: --work 2; did you mean --workers?" in capsys.readouterr().err
+    assert paper.main(["onst"]) == 2
+    assert "invalid choice: 'onst'; did you mean 'onset'?" in capsys.readouterr().err

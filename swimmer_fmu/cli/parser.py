@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import re
+import sys
 
 from .. import __version__
 from . import info, resistance, simulate
@@ -59,11 +60,23 @@ class Parser(argparse.ArgumentParser):
                 action, f"invalid choice: {value!r}{hint} (choose from {choices})")
 
     def parse_args(self, args=None, namespace=None):
+        self._argv = list(sys.argv[1:] if args is None else args)
         args, extras = self.parse_known_args(args, namespace)
         if extras:
             command = self.subcommands.get(getattr(args, "command", None), self)
             command.unrecognized(extras)
         return args
+
+    def error(self, message):
+        # an unknown option before any command (``--verson``) would otherwise be
+        # reported as a missing command
+        if self.subcommands and message.startswith("the following arguments are required"):
+            unknown = [a for a in getattr(self, "_argv", ())
+                       if a.startswith("-") and a.split("=", 1)[0] not in
+                       self._option_string_actions]
+            if unknown:
+                self.unrecognized(unknown)
+        super().error(message)
 
     def unrecognized(self, extras):
         """Report ``extras`` (arguments nobody took) as this parser's usage error."""
