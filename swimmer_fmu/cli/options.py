@@ -11,8 +11,8 @@ import argparse
 
 from ..params import VARIABLE, VARIABLES, SwimmerParameters
 
-__all__ = ["HelpFormatter", "add_parameter_options", "add_progress_options", "build_params", "parameter_error",
-           "fmt_default", "DEFAULTS"]
+__all__ = ["HelpFormatter", "add_parameter_options", "add_progress_options", "build_params",
+           "parameter_error", "fmt_default", "DEFAULTS"]
 
 DEFAULTS = {v.name: v.default for v in VARIABLES}
 

@@ -141,8 +141,8 @@ class _Run:
 
 def _run(sim, protocol, show_progress, stop):
     """Run ``protocol`` on ``sim``, progress on stderr if ``show_progress``; never raises
-    for a failure. ``stop``
-    (:class:`~.interrupt.Interruption`) tells which signal interrupted it."""
+    for a failure. ``stop`` (:class:`~.interrupt.Interruption`) tells which signal
+    interrupted it."""
     from .. import solver
 
     p = sim.params
