@@ -13,9 +13,13 @@ import csv
 import io
 import json
 import math
+import os
+import pathlib
 import re
+import signal
 import subprocess
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -26,6 +30,7 @@ from swimmer_fmu.cli import main
 from swimmer_fmu.mesh import film_mesh
 from swimmer_fmu.params import SwimmerParameters
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 CSV_HEADER = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
               "Bx_T", "By_T", "Bz_T", "theta_max_rad", "phase_lag_rad"]
 TINY = ["--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "1", "--quiet"]
@@ -173,6 +178,22 @@ def test_help_mentions_every_option_with_a_default(command, capsys):
         assert "default" in action.help, f"{command} {opt}: help gives no default"
 
 
+@pytest.mark.parametrize("argv", [["--help"], ["simulate", "--help"], ["sweep", "--help"],
+                                  "paper"])
+def test_help_gives_the_progress_options_and_the_signal_exit_codes(argv, capsys):
+    if argv == "paper":
+        from swimmer_fmu.paper.cli import main as paper_main
+
+        assert paper_main(["--help"]) == 0
+    else:
+        assert main(argv) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "130 interrupted by Ctrl-C (SIGINT)" in text and "143 stopped by SIGTERM" in text
+    if argv != ["--help"]:
+        assert "--progress" in text and "--quiet" in text
+        assert "not a terminal" in text
+
+
 def test_help_states_units_of_physical_options():
     helps = {opt: a.help for a, opt in _options(cli.build_parser().subcommands["simulate"])}
     for opt, unit in [("--length", "m,"), ("--youngs-modulus", "Pa,"), ("--viscosity", "Pa s,"),
@@ -217,13 +238,154 @@ def test_module_entry_point_runs():
     (["simulate", "--twist-periods", "-1"], "-1.0"),
     (["simulate", "--direction", "0"], "choice: 0"),
     (["info", "--phi0", "nan"], "nan"),
-    (["simulate", "--out", "/no/such/dir/run.csv"], "/no/such/dir"),
+    (["simulate", "--out", "/proc/no-such-dir/run.csv"], "/proc/no-such-dir/run.csv"),
     (["simulate", "--plot", "run.xyz"], "'xyz'"),
 ])
 def test_bad_values_exit_2_and_name_the_value(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error:" in err and needle in err, err
+
+
+@pytest.mark.parametrize("argv, usage, message", [
+    (["simulate", "--cycle", "3"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --cycle 3; did you mean --cycles?"),
+    (["simulate", "--twist-period", "1"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --twist-period 1; did you mean --twist-periods?"),
+    (["simulate", "--cycles=2", "--plto=x.png"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --plto=x.png; did you mean --plot?"),
+    (["info", "--fluid-numbr", "3", "--jsn"], "usage: python -m swimmer_fmu info ",
+     "unrecognized arguments: --fluid-numbr 3 --jsn; --fluid-numbr: did you mean "
+     "--fluid-number?; --jsn: did you mean --json?"),
+    (["resistance", "--refin", "2"], "usage: python -m swimmer_fmu resistance ",
+     "unrecognized arguments: --refin 2; did you mean --refine?"),
+    (["sweep", "s.json", "--out", "d", "--retry"], "usage: python -m swimmer_fmu sweep ",
+     "unrecognized arguments: --retry; did you mean --retry-failed?"),
+    (["simulate", "--xyz"], "usage: python -m swimmer_fmu simulate ",
+     "unrecognized arguments: --xyz\n"),
+    (["simulat", "--cycles", "2"], "usage: python -m swimmer_fmu [-h]",
+     "argument COMMAND: invalid choice: 'simulat'; did you mean 'simulate'? (choose from "
+     "'simulate', 'resistance', 'info', 'sweep')"),
+    (["--verson"], "usage: python -m swimmer_fmu [-h]",
+     "unrecognized arguments: --verson; did you mean --version?"),
+    (["info", "--design", "bidirectionl"], "usage: python -m swimmer_fmu info ",
+     "argument --design: invalid choice: 'bidirectionl'; did you mean 'bidirectional'?"),
+])
+def test_unknown_options_get_the_commands_usage_and_a_suggestion(argv, usage, message,
+                                                                capsys):
+    """A typo is reported with the usage of the command it was given to (not the
+    top level's) and the closest option or choice of that command; no prefix is
+    taken for an option (``--cycle`` is not ``--cycles``), so none runs anything."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(usage), err
+    assert message in err, err
+
+
+def test_every_parser_refuses_abbreviations():
+    parser = cli.build_parser()
+    from swimmer_fmu.paper.cli import build_parser as paper_parser
+
+    parsers = [parser, paper_parser(), *parser.subcommands.values()]
+    assert len(parsers) == 6
+    assert all(p.allow_abbrev is False for p in parsers)
+
+
+@pytest.mark.parametrize("sig, code, name", [(signal.SIGINT, 130, "Ctrl-C (SIGINT)"),
+                                              (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_stops_simulate_and_keeps_the_rows(sig, code, name, tmp_path):
+    """SIGINT or SIGTERM sent to a running ``simulate``: it stops at once with 128 +
+    the signal's number, writes the rows computed so far (a whole CSV) and says so in
+    one line on stderr after its progress; the summary says it stopped early."""
+    out = tmp_path / "sub" / "run.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swimmer_fmu", "simulate", "--design", "unidirectional",
+         "--nx", "6", "--ny", "1", "--steps-per-period", "8", "--cycles", "20",
+         "--out", str(out), "--progress"],
+        cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    try:
+        seen = []
+        while not re.search(r" step [1-9]\d*/160 ", seen[-1] if seen else ""):
+            seen.append(proc.stderr.readline())      # lines at each 10 % of a step, of the run
+            assert seen[-1], seen                    # or each minute: some steps are done
+        assert seen[1].startswith("rotating: 20 periods"), seen
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == code, stderr
+    header, data = read_csv(out)
+    assert header == CSV_HEADER and 2 <= data.shape[0] < 161
+    assert np.all(np.diff(data[:, 0]) > 0)
+    last = stderr.splitlines()[-1]
+    assert re.fullmatch(rf"python -m swimmer_fmu simulate: error: interrupted by "
+                        rf"{re.escape(name)}; "
+                        rf"wrote the {data.shape[0]} rows computed up to t = \S+ s to "
+                        rf"{re.escape(str(out))}", last), last
+    assert "Traceback" not in stderr
+    assert "(STOPPED EARLY)" in parse_results(stdout)["completed"]
+
+
+def _header(path):
+    with open(path, newline="") as fh:
+        return next(csv.reader(fh))
+
+
+def _doc_columns(text, start, end):
+    """The backticked names in ``text`` between ``start`` and ``end``, in order, once each,
+    less the values the docs quote for a column (status and flag values)."""
+    i = text.index(start) + len(start)
+    part = text[i:text.index(end, i)]
+    names = []
+    for name in re.findall(r"`([^`]+)`", part):
+        if name not in names and name not in ("ok", "failed", "pending", "True", "False"):
+            names.append(name)
+    return names
+
+
+def test_csv_headers_follow_one_convention_and_match_the_docs(tmp_path, fake, capsys):
+    """The header of every CSV the command lines write (simulate's time series, the
+    sweep's results.csv, a paper figure's CSV), read from files the code wrote, is
+    ``name_unit`` (no "/") and is the list its documentation gives: simulate's --help,
+    docs/sweep.md, docs/paper.md."""
+    from swimmer_fmu import paper
+    from swimmer_fmu import sweep as sw
+
+    docs = ROOT / "docs"
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--design", "unidirectional", *TINY, "--out", str(out)]) == 0
+    simulate_header = _header(out)
+    help_text = cli.build_parser().subcommands["simulate"].description
+    listed = re.search(r"columns\s+(.*?);", help_text, re.S).group(1)
+    assert simulate_header == [c.strip() for c in listed.replace("(centroid)", "").split(",")]
+
+    sweep = sw.load_spec({"base": {"design": "unidirectional", "nx": 4, "ny": 1},
+                          "points": [{}]})
+    path = sw.write_results_csv(sw.SweepSummary(sweep, str(tmp_path), [None]))
+    sweep_header = _header(path)
+    documented = _doc_columns((docs / "sweep.md").read_text(), "`DIR/results.csv`:",
+                              "Every CSV the package writes")
+    assert sweep_header == documented                            # nothing swept here
+    assert documented[:3] == ["index", "key", "status"]
+
+    _, _, csv_path = paper.make_figure("10", quick=True, out=tmp_path / "paper")
+    paper_header = _header(csv_path)
+    assert paper_header == _doc_columns((docs / "paper.md").read_text(),
+                                        "Each figure's CSV has the columns", ": one row per")
+    for header in (simulate_header, sweep_header, paper_header):
+        for name in header:
+            assert re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", name), name
+
+
+def test_the_module_reports_a_typo_with_exit_2():
+    r = subprocess.run([sys.executable, "-m", "swimmer_fmu", "simulate", "--cycle", "3"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.startswith("usage: python -m swimmer_fmu simulate ")
+    assert r.stderr.endswith("error: unrecognized arguments: --cycle 3; did you mean "
+                             "--cycles?\n")
 
 
 def test_negative_exponent_values_are_values(capsys):
@@ -416,17 +578,23 @@ def test_simulate_failure_after_full_periods_reports_them(tmp_path, capsys, fake
     assert read_csv(out)[1].shape[0] == 14
 
 
-def test_progress_lines_when_not_a_tty(tmp_path, capsys, fake):
+def test_progress_lines_when_not_a_tty_only_with_progress(tmp_path, capsys, fake):
+    """stderr not a terminal: no progress by default (redirected output holds the
+    results alone), occasional whole lines with --progress, none with --quiet."""
     out = tmp_path / "r.csv"
     argv = ["simulate", "--design", "unidirectional", "--nx", "6", "--ny", "1",
             "--steps-per-period", "10", "--cycles", "3", "--out", str(out)]
     assert main(argv) == 0
+    assert capsys.readouterr().err == ""
+    assert main(argv + ["--progress"]) == 0
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if "step " in ln and "ETA" in ln]
     assert 5 <= len(lines) <= 11                       # occasional: each 10 % at most
     assert "step 30/30" in lines[-1] and "\r" not in err
     assert main(argv + ["--quiet"]) == 0
     assert capsys.readouterr().err == ""
+    assert main(argv + ["--quiet", "--progress"]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
 
 
 def test_solver_warnings_are_counted_not_repeated(tmp_path, capsys, fake, monkeypatch):
