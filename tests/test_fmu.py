@@ -657,8 +657,10 @@ def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
 # ------------------------------------------------------------------------ C host
 
 def _python_runtime_env():
-    """The environment docs/fmu.md tells a C host to use (libpython preloaded, the
-    environment's site-packages on PYTHONPATH)."""
+    """A C host's environment with libpython preloaded and the build environment's
+    site-packages on PYTHONPATH: hosts set up that way must keep working beside the
+    FMU's own libpython link and environment record (the clean-environment case is in
+    tests/test_fmu_hosts.py)."""
     import os
     import site
     import sysconfig
@@ -691,7 +693,7 @@ def _run_c_host(unzipped, md, tmp_path, quick_exit):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env), names
 
 
-def test_a_c_host_runs_the_fmu_as_the_readme_says(unzipped, md, tmp_path, fmu):
+def test_a_c_host_with_libpython_preloaded_runs_the_fmu(unzipped, md, tmp_path, fmu):
     r, names = _run_c_host(unzipped, md, tmp_path, quick_exit=True)
     assert r.returncode == 0, r.stdout + r.stderr
     got = np.array([[float(x) for x in line.split()] for line in r.stdout.splitlines()])
