@@ -99,9 +99,12 @@ def test_a_build_without_patchelf_is_refused_naming_it(tmp_path, monkeypatch):
 
 
 def test_the_windows_binary_is_pythonfmus_own(unzipped):
-    import pythonfmu
+    from importlib.metadata import distribution
 
-    dll = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
+    # the installed distribution's file, not whatever `import pythonfmu` finds: an FMU
+    # instantiated in this process put its resources (with their own pythonfmu copy,
+    # which has no binaries) first on sys.path
+    dll = Path(distribution("pythonfmu").locate_file("pythonfmu/resources/binaries/win64"))
     [ours] = (unzipped / "binaries" / "win64").iterdir()
     [theirs] = dll.iterdir()
     assert ours.read_bytes() == theirs.read_bytes()
