@@ -12,9 +12,15 @@ to the step. The array form differentiates by the complex step, which evaluates
 the whole element force once per direction in complex arithmetic; forward mode
 computes the real part once, in real arithmetic. Both are exact to round-off and
 agree to it (``tests/test_shell_compiled.py``).
+
+:func:`rotation_update` is the multiplicative update of the nodal rotations of
+:func:`swimmer_fmu.shell.rotation_update` (Rodrigues' formula, the same series
+near zero angle), which Newton applies at every iteration.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -549,3 +555,34 @@ def element_tangents(x, R, tri, R0, X0, K, fe, Ke):
                 dfl[i, k] = acc
         _fwd_nodal(w, dw, fl, dfl, N, dN, M, dM, W, dW)
         _fwd_output(w, dw, N, dN, M, dM, W, dW, fe[e], Ke[e])
+
+
+@_jit
+def rotation_update(Q, phi, out):
+    """``out[i] = expm(skew(phi[i])) @ Q[i]`` (N, 3, 3): Rodrigues' formula, with
+    the series of its coefficients below 1e-4 rad^2 (as :func:`.rotation.expm_so3`)."""
+    E = np.empty((3, 3))
+    for i in range(Q.shape[0]):
+        v0, v1, v2 = phi[i, 0], phi[i, 1], phi[i, 2]
+        a2 = v0 * v0 + v1 * v1 + v2 * v2
+        if abs(a2) < 1e-4:
+            s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0 - a2 ** 3 / 5040.0
+            c = 0.5 - a2 / 24.0 + a2 * a2 / 720.0 - a2 ** 3 / 40320.0
+        else:
+            a = math.sqrt(a2)
+            s = math.sin(a) / a
+            c = (1.0 - math.cos(a)) / a2
+        # I + s S + c S S, S = skew(v); S S = v v^T - |v|^2 I
+        E[0, 0] = 1.0 + c * (-(v1 * v1) - v2 * v2)
+        E[1, 1] = 1.0 + c * (-(v0 * v0) - v2 * v2)
+        E[2, 2] = 1.0 + c * (-(v0 * v0) - v1 * v1)
+        E[0, 1] = -s * v2 + c * (v0 * v1)
+        E[1, 0] = s * v2 + c * (v1 * v0)
+        E[0, 2] = s * v1 + c * (v0 * v2)
+        E[2, 0] = -s * v1 + c * (v2 * v0)
+        E[1, 2] = -s * v0 + c * (v1 * v2)
+        E[2, 1] = s * v0 + c * (v2 * v1)
+        for r in range(3):
+            for k in range(3):
+                out[i, r, k] = (E[r, 0] * Q[i, 0, k] + E[r, 1] * Q[i, 1, k]
+                                + E[r, 2] * Q[i, 2, k])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._vec import cross, dot, skew
+from . import compiled as _compiled
 
 __all__ = ["rotation_update", "rotation_vector", "expm_so3", "log_so3", "log_so3_small",
            "jl_inverse", "jl_inverse_transpose_apply"]
@@ -30,12 +31,20 @@ def rotation_update(R, dtheta):
     -------
     ndarray, shape (N, 3, 3)
         ``expm(skew(dtheta)) @ R`` (Rodrigues formula, exact for any angle).
+        Computed by a compiled loop (:func:`swimmer_fmu.shell._kernels.rotation_update`)
+        when :func:`swimmer_fmu._jit.enabled`, else as ``expm_so3(dtheta) @ R``;
+        the two agree to round-off.
     """
     R = np.asarray(R, float)
     dtheta = np.asarray(dtheta, float)
     if R.shape[-2:] != (3, 3) or dtheta.shape != R.shape[:-1]:
         raise ValueError(f"R must have shape (N, 3, 3) and dtheta (N, 3), got {R.shape} "
                          f"and {dtheta.shape}")
+    if R.ndim == 3 and _compiled.enabled():
+        out = np.empty(R.shape)
+        _compiled.kernels().rotation_update(np.ascontiguousarray(R),
+                                            np.ascontiguousarray(dtheta), out)
+        return out
     return expm_so3(dtheta) @ R
 
 

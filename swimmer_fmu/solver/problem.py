@@ -20,8 +20,9 @@ import time as _time
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg.lapack import dgetrs as _dgetrs
 
-from .. import magnetics
+from .. import _jit, magnetics
 from .._vec import skew
 from ..shell import rotation_update
 from ..stokes import single_layer_matrix_unchecked
@@ -29,6 +30,22 @@ from ..stokes.operator import _drag_from_lu
 from .options import SolverOptions
 
 __all__ = ["Drag", "StepProblem", "Tangent", "drag_matrix", "rigid_rotation"]
+
+
+def _lu_solve(lu, b):
+    """``sla.lu_solve(lu, b, check_finite=False)`` of real factors: the same LAPACK
+    routine (getrs), called without the wrapper's checks and conversions, which
+    cost more than the solve itself on the small systems of a step."""
+    x, info = _dgetrs(lu[0], lu[1], b)
+    if info != 0:
+        raise ValueError(f"illegal value in argument {-info} of getrs")
+    return x
+
+
+def _kernels():
+    """The compiled kernels of the Newton updates (imports numba on first use)."""
+    from . import _kernels as k
+    return k
 
 
 class Tangent:
@@ -65,7 +82,7 @@ class Tangent:
         R = self.R
         if R is not None:
             r = (r.reshape(-1, 3) @ R).ravel()                      # P^T r
-        x = sla.lu_solve(self.lu, sc * r, check_finite=False)
+        x = _lu_solve(self.lu, sc * r)
         x *= sc
         if R is not None:
             x = (x.reshape(-1, 3) @ R.T).ravel()                    # P x
@@ -116,7 +133,7 @@ class Drag:
         b, R = self._base, self.R
         if R is not None:
             v = (v.reshape(-1, 3) @ R).ravel()
-        f = b["mt"] @ sla.lu_solve(b["lu"], v, check_finite=False)
+        f = b["mt"] @ _lu_solve(b["lu"], v)
         return f if R is None else (f.reshape(-1, 3) @ R.T).ravel()
 
     def matrix(self):
@@ -146,7 +163,8 @@ def rigid_rotation(weights, r, d):
 
 
 def _cross(a, b):
-    """Row-wise cross products of (N, 3) arrays (np.cross without its axis handling)."""
+    """Row-wise cross products of (N, 3) arrays (np.cross without its axis handling:
+    the same products and differences, so the same bits)."""
     out = np.empty_like(a)
     out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
     out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
@@ -188,11 +206,13 @@ class StepProblem:
         self.model = model
         self.dt = dt
         self.B_vec = B_vec
-        self.X0 = X0
+        self.X0 = np.ascontiguousarray(X0, dtype=float)
         self.Q0 = Q0
         self.D = D
         self.frame = frame
-        self.w0, self.spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        w0, spin = (np.zeros((n, 3)), np.zeros(3)) if frame is None else frame
+        self.w0 = np.ascontiguousarray(w0, dtype=float)
+        self.spin = np.ascontiguousarray(spin, dtype=float)
         self.options = SolverOptions() if options is None else options
         self.timings = {"shell_assembly": 0.0, "tangent_assembly": 0.0,
                         "newton_solve": 0.0} if timings is None else timings
@@ -226,9 +246,14 @@ class StepProblem:
 
     def drag_velocity(self, u):
         """The nodal velocities the drag acts on, ``w0 + u / dt + spin x u`` (N, 3)."""
+        if _jit.enabled():
+            vel = np.empty(u.shape)
+            _kernels().drag_velocity(self.w0, np.ascontiguousarray(u), float(self.dt),
+                                     self.spin, vel)
+            return vel
         vel = self.w0 + u / self.dt
         if self.spin.any():
-            vel += np.cross(self.spin, u)
+            vel += _cross(np.broadcast_to(self.spin, u.shape), u)
         return vel
 
     def round_off_floor(self, X, K, Km, f_abs, vel):
@@ -337,10 +362,16 @@ class StepProblem:
         order in ``d``, so Newton still converges quadratically to the same
         solution; only its path changes. Increments that turn the film by more
         than 0.01 rad (a snap, a cold start) are applied additively, as are all
-        when the options switch the exact update off.
+        when the options switch the exact update off. Computed by a compiled
+        loop (:func:`._kernels.translate`) when :func:`swimmer_fmu._jit.enabled`.
         """
         if not self.options.exact_rigid_update:
             return u + d
+        if _jit.enabled():
+            out = np.empty(u.shape)
+            _kernels().translate(self.X0, np.ascontiguousarray(u), np.ascontiguousarray(d),
+                                 self.model.weights, out)
+            return out
         X = self.X0 + u
         r = X - self.model.weights @ X
         w = rigid_rotation(self.model.weights, r, d)

@@ -20,7 +20,7 @@ from ..shell import rotation_update
 from .coldstart import twist_start
 from .newton import damped_newton, newton, pseudo_transient
 from .options import Globalize
-from .problem import Drag, StepProblem, rigid_rotation
+from .problem import Drag, StepProblem, _cross, rigid_rotation
 from .state import SwimmerState
 
 __all__ = ["StepAttempt", "solve_step", "Stepper"]
@@ -184,7 +184,7 @@ class Stepper:
         if self.integrator == "corotating" and dphi != 0.0:
             D = D.turned(Rn)
             spin = np.array([dphi / dt, 0.0, 0.0]) if default else (dphi / dt) * step.axis
-            frame = (np.cross(spin, X0) + (X0 - X0 @ Rn.T) / dt, spin)
+            frame = (_cross(np.broadcast_to(spin, X0.shape), X0) + (X0 - X0 @ Rn.T) / dt, spin)
         problem = StepProblem(m, dt, step.vector, X0, st.rotations, D, frame, self.options,
                               self.timings)
         c0 = m.weights @ X0
@@ -218,7 +218,7 @@ class Stepper:
         c_new = m.weights @ X
         F = f_mag - drag.reshape(-1, 3)  # magnetic load + fluid force on the film
         net_f = F.sum(axis=0)
-        net_t = np.cross(X - c_new, F).sum(axis=0)
+        net_t = _cross(X - c_new, F).sum(axis=0)
         S = m.moment_scale
         balance = np.array([np.linalg.norm(net_f) * m.params.length / S,
                             np.linalg.norm(net_t) / S])
