@@ -8,7 +8,9 @@ closed-form gradient of ``_element_forces`` (generic: compiled once for real
 and once for complex coordinates), :func:`nodal_loads` sums the element loads
 (or their magnitudes) into the nodes in the order of ``_nodal_sums``, and
 :func:`stiffness` differentiates the element loads by the complex step like
-``magnetic_stiffness``. Compiled code is cached on disk (:func:`swimmer_fmu._jit.njit`).
+``magnetic_stiffness``; :func:`element_moments` applies the element frames to
+the moments like ``element_moments`` (the FMU reports the phase lag from them at
+every step). Compiled code is cached on disk (:func:`swimmer_fmu._jit.njit`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 
 from ._jit import njit as _jit
 
-__all__ = ["element_force", "nodal_loads", "stiffness"]
+__all__ = ["element_force", "element_moments", "nodal_loads", "stiffness"]
 
 
 @_jit
@@ -103,3 +105,24 @@ def stiffness(X, tri, moments, B, step, out):
             for k in range(3):
                 for j in range(3):
                     out[e, 3 * k + j, col] = f[k, j].imag / h
+
+
+@_jit
+def element_moments(X, tri, moments, out):
+    """Current moments ``out[e] = E_e m_e`` (Em, 3): the frame ``[e1, e2, n]`` of
+    each element (e1 along edge 0 -> 1, n the unit normal, e2 = n x e1) applied to
+    its moment in the element frame, as ``magnetics.element_moments``."""
+    for e in range(tri.shape[0]):
+        i0, i1, i2 = tri[e, 0], tri[e, 1], tri[e, 2]
+        ax, ay, az = X[i1, 0] - X[i0, 0], X[i1, 1] - X[i0, 1], X[i1, 2] - X[i0, 2]
+        bx, by, bz = X[i2, 0] - X[i0, 0], X[i2, 1] - X[i0, 1], X[i2, 2] - X[i0, 2]
+        la = np.sqrt(ax * ax + ay * ay + az * az)
+        ex, ey, ez = ax / la, ay / la, az / la
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+        nx, ny, nz = cx / lc, cy / lc, cz / lc
+        fx, fy, fz = ny * ez - nz * ey, nz * ex - nx * ez, nx * ey - ny * ex    # n x e1
+        m1, m2, m3 = moments[e, 0], moments[e, 1], moments[e, 2]
+        out[e, 0] = ex * m1 + fx * m2 + nx * m3
+        out[e, 1] = ey * m1 + fy * m2 + ny * m3
+        out[e, 2] = ez * m1 + fz * m2 + nz * m3

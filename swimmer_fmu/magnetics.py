@@ -259,7 +259,17 @@ def reference_moments(nodes, triangles, volumes, magnetization):
 
 
 def element_moments(positions, triangles, moments_ref):
-    """Current magnetic moments ``R_e V_e M_e = E_e m_e`` (E, 3), A m^2."""
+    """Current magnetic moments ``R_e V_e M_e = E_e m_e`` (E, 3), A m^2.
+
+    In a compiled loop (:mod:`swimmer_fmu._magnetic_kernels`) when
+    :func:`swimmer_fmu._jit.enabled`, else from :func:`element_frames`.
+    """
+    if _compiled():
+        X = np.ascontiguousarray(positions, float)
+        tri = np.ascontiguousarray(triangles, np.int64)
+        out = np.empty((tri.shape[0], 3))
+        _kernels().element_moments(X, tri, np.ascontiguousarray(moments_ref, float), out)
+        return out
     E = element_frames(np.asarray(positions, float)[np.asarray(triangles)])
     return np.einsum("eij,ej->ei", E, moments_ref)
 
