@@ -287,14 +287,16 @@ def test_two_instances_with_different_parameters_do_not_interfere(unzipped, md):
             **dict(SMALL, design="unidirectional", magnetic_fraction=0.1))
         sa, sb = Swimmer(pa), Swimmer(pb)
         # the same calls as the FMU makes (a Newton reuses the last step's tangent
-        # within one call only, so a single advance(0.015) takes another Newton path)
+        # within one call only, so a single advance(0.015) takes another Newton
+        # path), each of the length the FMU computes: up to the host's grid point
+        # t + h from where the instance is (0.0025 differs from it in the last bit)
+        t = 0.0
         for k in range(6):
-            sa.advance(0.0025, direction=1)
-            sb.advance(0.0025, field=0.05, direction=1)
-        # The FMU advances by t + h - time (the host's grid), the direct run by
-        # 0.0025: the step lengths can differ in their last bit, which moves
-        # the positions by ~1e-15 of the film length. Positions are compared on
-        # that scale (1e-12 L), velocities relative to themselves.
+            sa.advance(max(t + 0.0025 - sa.time, 0.0), direction=1)
+            sb.advance(max(t + 0.0025 - sb.time, 0.0), field=0.05, direction=1)
+            t += 0.0025
+        # positions compared on the scale of the film (1e-12 L), velocities
+        # relative to themselves
         for host, sim, p in ((a, sa, pa), (b, sb, pb)):
             got, want = np.asarray(host.get()[:6]), np.asarray(_direct_outputs(sim)[:6])
             np.testing.assert_allclose(got[:3], want[:3], rtol=1e-12, atol=1e-12 * p.length)
