@@ -4,8 +4,8 @@
 loops when numba is installed (and ``SWIMMER_FMU_COMPILED`` is not ``0``), else
 by the array form. The two compute the same quadrature with the same pair
 classification; they agree to round-off. Measured on the films below: max
-|G_c - G_a| / max |G_a| <= 8.5e-16, the same row by row (relative to each row's
-largest entry) <= 2.1e-15, 67-91 % of the entries bit for bit equal; the bound
+|G_c - G_a| / max |G_a| <= 8.8e-16, the same row by row (relative to each row's
+largest entry) <= 2.1e-15; the bound
 asserted is 1e-13. (Entry by entry the relative difference is large only where an
 entry is a cancellation: entries zero by symmetry come out as +-1e-22 in either form.)
 """

@@ -31,9 +31,25 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
     singular pairs, else -1. The steps of
     :func:`.quadrature.semi_analytic_pairs_array` (plane frame, angular points,
     radial moments, accumulation), one pair at a time, with the same points and
-    formulas; per point it takes sinh and cosh from one exp and the radial moments
-    with four divisions (the same values to a few ulp). One loop nest on purpose:
-    numba keeps the per-pair scalars in registers (and compiles it once)."""
+    formulas; per point it takes sinh and cosh from one exp, the radial moments
+    from a few reciprocals and ``asinh(D / z)`` as a log1p of quantities at hand
+    (the same values to a few ulp).
+
+    Two changes of order make it fast, both exact in exact arithmetic:
+
+    - the 2 x ``nq`` points of an edge go through short passes over arrays (the
+      points, their exps, the square roots and divisions, their log1p's), so
+      that the square roots and divisions of a pass run in vector lanes and the
+      calls to exp and log1p do not wait on them;
+    - the point sums are moments of the point-to-source vector ``d``
+      (``sum w K3 d d^T``, ``sum w K4 d d d`` and lower ones; the symmetric ones
+      on their upper parts), and each shape function's block is formed from
+      them once per pair: ``phi_a(d) = alpha_a + grad_a . d`` is linear in d,
+      so its sum is ``alpha_a`` times a moment plus ``grad_a`` times the next.
+
+    The blocks differ from the array form's in the last bits only (measured
+    within 2e-15 of the largest on the demo film).
+    """
     nq = g.shape[0]
     w = np.empty((16, 3))
     Y = np.empty((3, 3))
@@ -48,6 +64,26 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
     s_iso = w[12]
     s_nn = w[13]
     lohi = w[14]
+    np2 = 2 * nq
+    sq = np.empty(np2)
+    wsq = np.empty(np2)
+    exq = np.empty(np2)
+    wtq = np.empty(np2)
+    dq = np.empty((3, np2))
+    D2q = np.empty(np2)
+    Dq = np.empty(np2)
+    ssq = np.empty(np2)
+    I1q = np.empty(np2)
+    tq = np.empty(np2)
+    lq = np.zeros(np2)
+    mom = np.empty(3)
+    V2 = np.empty(3)
+    V3 = np.empty(3)
+    W1 = np.empty(3)
+    M1 = np.empty((3, 3))
+    M2 = np.empty((3, 3))
+    T3 = np.empty((3, 3, 3))
+    T3f = np.empty((3, 3, 3))
     for p in range(pi.shape[0]):
         x = nodes[pi[p]]
         vk = pv[p]
@@ -94,12 +130,16 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
             alpha[a] = 1.0 + (grad[a, 0] * (pp[0] - Y[a, 0])
                               + grad[a, 1] * (pp[1] - Y[a, 1])
                               + grad[a, 2] * (pp[2] - Y[a, 2]))
-            s_iso[a] = 0.0
-            s_nn[a] = 0.0
+            # the moments of the pair, summed over its edges and points
+            mom[a] = 0.0
+            V2[a] = 0.0
+            V3[a] = 0.0
+            W1[a] = 0.0
             for j in range(3):
-                v_nd[a, j] = 0.0
+                M1[a, j] = 0.0
+                M2[a, j] = 0.0
                 for k in range(3):
-                    out[a, j, k] = 0.0
+                    T3[a, j, k] = 0.0
         for kk in range(3):
             if vk >= 0 and kk != (vk + 1) % 3:
                 continue
@@ -131,52 +171,106 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
             lohi[0] = s0
             lohi[1] = sc
             lohi[2] = s1
+            # the 2 nq points of the two pieces, in passes over arrays
             for piece in range(2):
                 lo = lohi[piece]
                 span = lohi[piece + 1] - lo
                 for q in range(nq):
-                    s = lo + span * g[q]
-                    ws = span * gw[q]
-                    # sinh and cosh from one exp: w is then exact to eps absolute
-                    ex = math.exp(s)
-                    iex = 1.0 / ex
-                    wq = wstar + 0.5 * (ex - iex) * icc
-                    wt = ws * (0.5 * (ex + iex)) * icc * J
-                    for j in range(3):
-                        d[j] = a_[j] + wq * f[j]
-                    D2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-                    if not D2 > 0.0:
-                        D2 = 1.0
-                    D = math.sqrt(D2)
-                    ss = math.sqrt(z * z + D2)
-                    # the radial moments, with four divisions
-                    iD2 = 1.0 / D2
-                    iss = 1.0 / ss
-                    I1 = 1.0 / (ss + z)
-                    if z > 0.0:
-                        zI0 = z * math.asinh(D * iz) / D
-                    else:
-                        zI0 = 0.0
-                    L = z * zI0
-                    I2 = (ss - L) * (0.5 * iD2)
-                    z2K1 = z * iss * I1
-                    z2K2 = (L - z * z * iss) * iD2
-                    zK2 = (zI0 - z * iss) * iD2
-                    K3 = iss * I1 * I1
-                    zK3 = z * K3
-                    K4 = (ss + 2.0 * z * z * iss - 3.0 * L) * (0.5 * iD2 * iD2)
-                    for a in range(3):
-                        beta = d[0] * grad[a, 0] + d[1] * grad[a, 1] + d[2] * grad[a, 2]
-                        al = alpha[a]
-                        s_iso[a] += wt * (al * I1 + beta * I2)
-                        s_nn[a] += wt * (al * z2K1 + beta * z2K2)
-                        cnd = wt * (al * zK2 + beta * zK3) * (-sgn)
-                        cdd = wt * (al * K3 + beta * K4)
-                        for j in range(3):
-                            v_nd[a, j] += cnd * d[j]
-                            cj = cdd * d[j]
-                            for k in range(3):
-                                out[a, j, k] += cj * d[k]
+                    sq[piece * nq + q] = lo + span * g[q]
+                    wsq[piece * nq + q] = span * gw[q]
+            for q in range(np2):
+                exq[q] = math.exp(sq[q])
+            for q in range(np2):
+                ex = exq[q]
+                iex = 1.0 / ex
+                wq = wstar + 0.5 * (ex - iex) * icc
+                wtq[q] = wsq[q] * (0.5 * (ex + iex)) * icc * J
+                dx = a_[0] + wq * f[0]
+                dy = a_[1] + wq * f[1]
+                dz = a_[2] + wq * f[2]
+                dq[0, q] = dx
+                dq[1, q] = dy
+                dq[2, q] = dz
+                D2 = dx * dx + dy * dy + dz * dz
+                D2 = D2 if D2 > 0.0 else 1.0
+                D = math.sqrt(D2)
+                ss = math.sqrt(z * z + D2)
+                D2q[q] = D2
+                Dq[q] = D
+                ssq[q] = ss
+                I1q[q] = 1.0 / (ss + z)
+                # asinh(D / z) = log1p(D / z (1 + D / (s + z))), as s - z = D^2 / (s + z):
+                # asinh without its own square root, accurate for small D / z too
+                tq[q] = D * iz * (1.0 + D * I1q[q])
+            if z > 0.0:
+                for q in range(np2):
+                    lq[q] = math.log1p(tq[q])
+            for q in range(np2):
+                wt = wtq[q]
+                D2 = D2q[q]
+                D = Dq[q]
+                ss = ssq[q]
+                I1 = I1q[q]
+                d[0] = dq[0, q]
+                d[1] = dq[1, q]
+                d[2] = dq[2, q]
+                iD2 = 1.0 / D2
+                iss = 1.0 / ss
+                zI0 = z * lq[q] / D if z > 0.0 else 0.0
+                L = z * zI0
+                I2 = (ss - L) * (0.5 * iD2)
+                z2K1 = z * iss * I1
+                z2K2 = (L - z * z * iss) * iD2
+                zK2 = (zI0 - z * iss) * iD2
+                K3 = iss * I1 * I1
+                zK3 = z * K3
+                K4 = (ss + 2.0 * z * z * iss - 3.0 * L) * (0.5 * iD2 * iD2)
+                c2 = wt * I2
+                c4 = wt * z2K2
+                c5 = wt * zK2
+                c6 = wt * zK3
+                c7 = wt * K3
+                c8 = wt * K4
+                mom[0] += wt * I1
+                mom[1] += wt * z2K1
+                for j in range(3):
+                    V2[j] += c2 * d[j]
+                    V3[j] += c4 * d[j]
+                    W1[j] += c5 * d[j]
+                    for k in range(j, 3):
+                        djk = d[j] * d[k]
+                        M1[j, k] += c6 * djk
+                        M2[j, k] += c7 * djk
+                        for m in range(k, 3):
+                            T3[j, k, m] += c8 * djk * d[m]
+        # the symmetric moments from their upper parts, then each shape function's
+        # block: sum w (alpha_a + grad_a . d) K d d^T = alpha_a M2 + grad_a . T3
+        for j in range(3):
+            for k in range(j):
+                M1[j, k] = M1[k, j]
+                M2[j, k] = M2[k, j]
+        for j in range(3):
+            for k in range(3):
+                for m in range(3):
+                    a0, a1, a2 = j, k, m
+                    if a0 > a1:
+                        a0, a1 = a1, a0
+                    if a1 > a2:
+                        a1, a2 = a2, a1
+                    if a0 > a1:
+                        a0, a1 = a1, a0
+                    T3f[j, k, m] = T3[a0, a1, a2]
+        for a in range(3):
+            al = alpha[a]
+            s_iso[a] = al * mom[0] + (grad[a, 0] * V2[0] + grad[a, 1] * V2[1] + grad[a, 2] * V2[2])
+            s_nn[a] = al * mom[1] + (grad[a, 0] * V3[0] + grad[a, 1] * V3[1] + grad[a, 2] * V3[2])
+            for j in range(3):
+                v_nd[a, j] = -sgn * (al * W1[j] + (grad[a, 0] * M1[0, j] + grad[a, 1] * M1[1, j]
+                                                   + grad[a, 2] * M1[2, j]))
+                for k in range(3):
+                    out[a, j, k] = al * M2[j, k] + (grad[a, 0] * T3f[0, j, k]
+                                                    + grad[a, 1] * T3f[1, j, k]
+                                                    + grad[a, 2] * T3f[2, j, k])
         for a in range(3):
             for j in range(3):
                 for k in range(3):
