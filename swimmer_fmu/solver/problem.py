@@ -104,10 +104,11 @@ class Drag:
     three times the cost of the factorization) is formed only when a tangent
     needs it, once per configuration. :meth:`turned` gives the operator of the
     film turned by ``R``, ``P D P^T`` (the Stokes operator is objective), from
-    the same factors.
+    the same factors. ``work``: the scratch arrays of the single-layer assembly
+    (:class:`swimmer_fmu.stokes.compiled.Workspace`) that the caller keeps.
     """
 
-    def __init__(self, model, X, timings, *, _base=None, R=None):
+    def __init__(self, model, X, timings, *, work=None, _base=None, R=None):
         self.R = R
         self._turned = None
         if _base is not None:
@@ -115,7 +116,8 @@ class Drag:
             return
         t0 = _time.perf_counter()
         G = single_layer_matrix_unchecked(np.ascontiguousarray(X, dtype=float),
-                                          model.triangles, float(model.params.viscosity))
+                                          model.triangles, float(model.params.viscosity),
+                                          work=work)
         t1 = _time.perf_counter()
         lu = sla.lu_factor(G, overwrite_a=True, check_finite=False)
         timings["fluid_assembly"] += t1 - t0

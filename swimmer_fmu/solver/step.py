@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import magnetics
 from ..shell import rotation_update
+from ..stokes.compiled import Workspace
 from .coldstart import twist_start
 from .newton import damped_newton, newton, pseudo_transient
 from .options import Globalize
@@ -135,6 +136,7 @@ class Stepper:
         self.timings = {"fluid_assembly": 0.0, "fluid_factorization": 0.0,
                         "shell_assembly": 0.0, "tangent_assembly": 0.0, "newton_solve": 0.0}
         self._drag_cache = None
+        self._fluid_work = Workspace()   # scratch of the single-layer assembly
         self._tangent = None    # of the last converged step (options.reuse_tangent)
 
     def forget(self):
@@ -148,7 +150,7 @@ class Stepper:
         configuration and reuses it."""
         if self._drag_cache is not None and np.array_equal(self._drag_cache[0], X0):
             return self._drag_cache[1]
-        D = Drag(self.model, X0, self.timings)
+        D = Drag(self.model, X0, self.timings, work=self._fluid_work)
         self._drag_cache = (X0.copy(), D)
         return D
 

@@ -322,9 +322,13 @@ def mid_rule(nodes, tri, area, pi, pe, blocks):
 @_jit
 def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
     """Collapsed Gauss rule of the pairs (node ``pi[p]``, triangle ``pe[p]``),
-    ``blocks`` (P, 3, 3, 3), as :func:`.quadrature.gauss_pairs`."""
-    K = np.empty((3, 3))
+    ``blocks`` (P, 3, 3, 3), as :func:`.quadrature.gauss_pairs`: the Stokeslets
+    of a pair's points first (a pass whose square roots and divisions run in
+    vector lanes), then their sums, point by point in order; the Stokeslet is
+    symmetric, so only its upper part is summed (the same bits)."""
+    nq = wq.shape[0]
     Y = np.empty((3, 3))
+    Kq = np.empty((6, nq))
     for p in range(pi.shape[0]):
         x = nodes[pi[p]]
         for r in range(3):
@@ -332,20 +336,36 @@ def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
                 Y[r, c] = nodes[tri[pe[p], r], c]
         ar = area[pe[p]]
         out = blocks[p]
+        for q in range(nq):
+            rx = x[0] - (bary[q, 0] * Y[0, 0] + bary[q, 1] * Y[1, 0] + bary[q, 2] * Y[2, 0])
+            ry = x[1] - (bary[q, 0] * Y[0, 1] + bary[q, 1] * Y[1, 1] + bary[q, 2] * Y[2, 1])
+            rz = x[2] - (bary[q, 0] * Y[0, 2] + bary[q, 1] * Y[1, 2] + bary[q, 2] * Y[2, 2])
+            # as _stokeslet
+            r2 = rx * rx + ry * ry + rz * rz
+            inv = 1.0 / math.sqrt(r2) if r2 > 0.0 else 0.0
+            inv3 = inv * inv * inv
+            Kq[0, q] = rx * rx * inv3 + inv
+            Kq[1, q] = rx * ry * inv3
+            Kq[2, q] = rx * rz * inv3
+            Kq[3, q] = ry * ry * inv3 + inv
+            Kq[4, q] = ry * rz * inv3
+            Kq[5, q] = rz * rz * inv3 + inv
         for a in range(3):
-            for j in range(3):
-                for k in range(3):
-                    out[a, j, k] = 0.0
-        for q in range(wq.shape[0]):
-            yx = bary[q, 0] * Y[0, 0] + bary[q, 1] * Y[1, 0] + bary[q, 2] * Y[2, 0]
-            yy = bary[q, 0] * Y[0, 1] + bary[q, 1] * Y[1, 1] + bary[q, 2] * Y[2, 1]
-            yz = bary[q, 0] * Y[0, 2] + bary[q, 1] * Y[1, 2] + bary[q, 2] * Y[2, 2]
-            _stokeslet(x[0] - yx, x[1] - yy, x[2] - yz, K)
-            for a in range(3):
+            s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+            for q in range(nq):
                 wa = ar * (wq[q] * bary[q, a])
-                for j in range(3):
-                    for k in range(3):
-                        out[a, j, k] += wa * K[j, k]
+                s00 += wa * Kq[0, q]
+                s01 += wa * Kq[1, q]
+                s02 += wa * Kq[2, q]
+                s11 += wa * Kq[3, q]
+                s12 += wa * Kq[4, q]
+                s22 += wa * Kq[5, q]
+            out[a, 0, 0] = s00
+            out[a, 0, 1] = out[a, 1, 0] = s01
+            out[a, 0, 2] = out[a, 2, 0] = s02
+            out[a, 1, 1] = s11
+            out[a, 1, 2] = out[a, 2, 1] = s12
+            out[a, 2, 2] = s22
 
 
 @_jit
@@ -461,47 +481,61 @@ def topology(tri, N, area):
 def far_field(nodes, edges, w_edge, nptr, nedge, out):
     """Far field of all pairs into ``out`` (N, 3, N, 3), ``out[b, k, i, j] = G[3i+j, 3b+k]``:
     ``sum_m w_m K_jk(x_i - m)`` over the edges m at b (``nedge[nptr[b]:nptr[b+1]]``),
-    ascending, as :func:`.quadrature.far_field_rows` sums them (sparse product),
-    one column block ``out[b]`` at a time (it stays in cache)."""
+    ascending, as :func:`.quadrature.far_field_rows` sums them (sparse product).
+    The Stokeslets of an edge's midpoint at all nodes are evaluated once (a pass
+    whose square roots and divisions run in vector lanes) and added to the column
+    blocks of both its ends; the edges go in ascending order, so every block sums
+    its edges in the same order as one block at a time would (the same bits)."""
     N = nodes.shape[0]
-    c = np.empty((3, 3))
+    M = edges.shape[0]
+    K = np.empty((6, N))
     for b in range(N):
-        blk = out[b]
         for k in range(3):
             for i in range(N):
                 for j in range(3):
-                    blk[k, i, j] = 0.0
-        for t in range(nptr[b], nptr[b + 1]):
-            m = nedge[t]
-            u = edges[m, 0]
-            v = edges[m, 1]
-            wm = w_edge[m]
-            mx = 0.5 * (nodes[u, 0] + nodes[v, 0])
-            my = 0.5 * (nodes[u, 1] + nodes[v, 1])
-            mz = 0.5 * (nodes[u, 2] + nodes[v, 2])
+                    out[b, k, i, j] = 0.0
+    for m in range(M):
+        u = edges[m, 0]
+        v = edges[m, 1]
+        wm = w_edge[m]
+        mx = 0.5 * (nodes[u, 0] + nodes[v, 0])
+        my = 0.5 * (nodes[u, 1] + nodes[v, 1])
+        mz = 0.5 * (nodes[u, 2] + nodes[v, 2])
+        for i in range(N):
+            dx = nodes[i, 0] - mx
+            dy = nodes[i, 1] - my
+            dz = nodes[i, 2] - mz
+            r2 = dx * dx
+            r2 += dy * dy
+            r2 += dz * dz
+            r = math.sqrt(r2)
+            inv = 1.0 / r if r > 0.0 else 0.0
+            inv3 = inv * inv
+            inv3 *= inv
+            cx = dx * inv3
+            cy = dy * inv3
+            cz = dz * inv3
+            K[0, i] = cx * dx + inv
+            K[1, i] = cx * dy
+            K[2, i] = cx * dz
+            K[3, i] = cy * dy + inv
+            K[4, i] = cy * dz
+            K[5, i] = cz * dz + inv
+        for e in range(2):
+            blk = out[u] if e == 0 else out[v]
             for i in range(N):
-                dx = nodes[i, 0] - mx
-                dy = nodes[i, 1] - my
-                dz = nodes[i, 2] - mz
-                r2 = dx * dx
-                r2 += dy * dy
-                r2 += dz * dz
-                r = math.sqrt(r2)
-                inv = 1.0 / r if r > 0.0 else 0.0
-                inv3 = inv * inv
-                inv3 *= inv
-                cx = dx * inv3
-                cy = dy * inv3
-                cz = dz * inv3
-                c[0, 0] = cx * dx + inv
-                c[0, 1] = c[1, 0] = cx * dy
-                c[0, 2] = c[2, 0] = cx * dz
-                c[1, 1] = cy * dy + inv
-                c[1, 2] = c[2, 1] = cy * dz
-                c[2, 2] = cz * dz + inv
-                for k in range(3):
-                    for j in range(3):
-                        blk[k, i, j] += wm * c[j, k]
+                k01 = wm * K[1, i]
+                k02 = wm * K[2, i]
+                k12 = wm * K[4, i]
+                blk[0, i, 0] += wm * K[0, i]
+                blk[0, i, 1] += k01
+                blk[0, i, 2] += k02
+                blk[1, i, 0] += k01
+                blk[1, i, 1] += wm * K[3, i]
+                blk[1, i, 2] += k12
+                blk[2, i, 0] += k02
+                blk[2, i, 1] += k12
+                blk[2, i, 2] += wm * K[5, i]
 
 
 @_jit

@@ -30,7 +30,7 @@ import numpy as np
 
 from .._jit import AVAILABLE, enabled
 
-__all__ = ["AVAILABLE", "enabled", "semi_analytic_pairs", "single_layer"]
+__all__ = ["AVAILABLE", "Workspace", "enabled", "semi_analytic_pairs", "single_layer"]
 
 
 def _k():
@@ -80,13 +80,40 @@ def check_out(out, n3):
                          f"({n3}, {n3}), got {got}")
 
 
-def single_layer(nodes, triangles, scale, eta_near, eta_far, n_angular, n_near, out=None):
+class Workspace:
+    """Scratch arrays of the compiled assembly, kept by one caller between calls.
+
+    The assembly's blocks of the near pairs take about 1.7 MB on the default
+    20 x 4 film; allocated anew at every call, the pages of such arrays are
+    faulted in and zeroed by the system every time, which costs as much as the
+    Gauss rule itself. A caller that assembles again and again (the time
+    stepper, one per swimmer) keeps one workspace and passes it in; nothing in
+    it outlives a call's meaning (its content is overwritten each time), and
+    two swimmers never share one.
+    """
+
+    __slots__ = ("_arrays",)
+
+    def __init__(self):
+        self._arrays = {}
+
+    def array(self, name, rows):
+        """A float64 (rows, 3, 3, 3) array (content undefined), grown as needed."""
+        a = self._arrays.get(name)
+        if a is None or a.shape[0] < rows:
+            a = self._arrays[name] = np.empty((max(rows, 1), 3, 3, 3))
+        return a[:rows]
+
+
+def single_layer(nodes, triangles, scale, eta_near, eta_far, n_angular, n_near, out=None,
+                 work=None):
     """``scale * 8 pi mu G`` (3N, 3N), Fortran-ordered, of a validated mesh.
 
     Parameters as :func:`swimmer_fmu.stokes.single_layer.unscaled_single_layer`;
     ``scale`` multiplies the result (``1 / (8 pi mu)`` gives G). ``out``, if
     given, is a Fortran-ordered float64 (3N, 3N) array that receives the matrix
-    (its old content is ignored) and is returned. Fortran order is what LAPACK
+    (its old content is ignored) and is returned. ``work``: a :class:`Workspace`
+    for the scratch arrays (a new one if None; the result is the same). Fortran order is what LAPACK
     factorizes in place (``lu_factor(G, overwrite_a=True)`` then copies nothing).
     """
     nodes = np.ascontiguousarray(nodes, dtype=float)
@@ -105,8 +132,9 @@ def single_layer(nodes, triangles, scale, eta_near, eta_far, n_angular, n_near, 
     k.far_field(nodes, edges, w_edge, nptr, nedge, blocks)
     si, se, sv, gi, ge = k.pair_lists(nodes, tri, cent, (float(eta_near) * radii) ** 2,
                                       (float(eta_far) * radii) ** 2, ptr, elem, loc)
-    bs, ms = np.empty((si.size, 3, 3, 3)), np.empty((si.size, 3, 3, 3))
-    bg, mg = np.empty((gi.size, 3, 3, 3)), np.empty((gi.size, 3, 3, 3))
+    work = Workspace() if work is None else work
+    bs, ms = work.array("bs", si.size), work.array("ms", si.size)
+    bg, mg = work.array("bg", gi.size), work.array("mg", gi.size)
     k.sa_rule(nodes, tri, si, se, sv, g, gw, bs)
     k.mid_rule(nodes, tri, area, si, se, ms)
     k.gauss_rule(nodes, tri, area, gi, ge, bary, wq, bg)

@@ -156,7 +156,7 @@ def single_layer_matrix(nodes, triangles, mu, *, out=None):
     return single_layer_matrix_unchecked(nodes, triangles, mu, out=out)
 
 
-def single_layer_matrix_unchecked(nodes, triangles, mu, *, out=None):
+def single_layer_matrix_unchecked(nodes, triangles, mu, *, out=None, work=None):
     """:func:`single_layer_matrix` without the checks of the mesh and of mu.
 
     For a caller that assembles G of one mesh again and again (the time stepper):
@@ -165,13 +165,16 @@ def single_layer_matrix_unchecked(nodes, triangles, mu, *, out=None):
     ``triangles`` as an int64 (E, 3) array and ``mu`` as a positive float. Only
     the finiteness of the nodes is checked (ValueError), which a caller cannot
     promise once. Same result as :func:`single_layer_matrix`, bit for bit.
+    ``work``: a :class:`swimmer_fmu.stokes.compiled.Workspace` the caller keeps
+    between calls for the compiled assembly's scratch arrays (ignored by the
+    array form; the result does not depend on it).
     """
     if not np.isfinite(nodes).all():
         raise ValueError("nodes must be finite to assemble the single layer")
     scale = 1.0 / (8.0 * np.pi * mu)
     if _compiled.enabled():
         return _compiled.single_layer(nodes, triangles, scale, _q.ETA_NEAR, _q.ETA_FAR,
-                                      _q.N_ANGULAR, _q.N_NEAR, out=out)
+                                      _q.N_ANGULAR, _q.N_NEAR, out=out, work=work)
     G = unscaled_single_layer_array(nodes, triangles)
     G *= scale
     if out is None:
