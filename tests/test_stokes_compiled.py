@@ -204,6 +204,19 @@ def test_unchecked_assembly_is_the_checked_one(array_form, monkeypatch):
 
 
 @needs_numba
+def test_a_kept_workspace_changes_nothing():
+    """One Workspace through assemblies of different films (its arrays grow and are
+    used in part): every G is that of a fresh workspace, bit for bit."""
+    from swimmer_fmu.stokes import single_layer_matrix_unchecked
+    work = compiled.Workspace()
+    for nx, ny, turns in [(20, 4, 0.5), (10, 2, 0.3), (20, 4, 0.1), (10, 2, 0.7)]:
+        m, x = film_state(nx, ny, turns=turns)
+        want = single_layer_matrix_unchecked(x, m.triangles, MU)
+        got = single_layer_matrix_unchecked(x, m.triangles, MU, work=work)
+        np.testing.assert_array_equal(got, want)
+
+
+@needs_numba
 def test_compiled_edges_are_those_of_the_array_form():
     """Same edges in the same order (the far-field sums follow it), sides, edge
     weights; the node-triangle and node-edge lists."""
