@@ -21,8 +21,6 @@ swimmer_fmu`` stays fast for the processes that never assemble a shell.
 
 from __future__ import annotations
 
-import importlib
-
 from .._jit import AVAILABLE, ENV, enabled
 
 __all__ = ["AVAILABLE", "ENV", "enabled", "kernels"]
@@ -30,4 +28,5 @@ __all__ = ["AVAILABLE", "ENV", "enabled", "kernels"]
 
 def kernels():
     """The compiled kernels' module (imports numba on the first call)."""
-    return importlib.import_module("._kernels", __package__)
+    from . import _kernels      # after the first call, a lookup (importlib's is slower)
+    return _kernels

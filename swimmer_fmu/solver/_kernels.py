@@ -113,3 +113,26 @@ def drag_velocity(w0, u, dt, spin, out):
         out[i, 0] = w0[i, 0] + ux / dt + (sy * uz - sz * uy)
         out[i, 1] = w0[i, 1] + uy / dt + (sz * ux - sx * uz)
         out[i, 2] = w0[i, 2] + uz / dt + (sx * uy - sy * ux)
+
+
+@_jit
+def residual(f_int, drag, f_mag, length, moment_scale):
+    """The step residual in place of ``f_int`` (6N,): ``f_int[6i + j] += drag[3i + j]
+    - f_mag[3i + j]`` on the translations; returns its norm in units of the moment
+    scale, ``sqrt(sum (r_t L)^2 + sum r_r^2) / moment_scale``
+    (:meth:`FilmModel.residual_norm`), or -1 if the residual is not finite."""
+    st = 0.0
+    sr = 0.0
+    for i in range(drag.shape[0] // 3):
+        for j in range(3):
+            v = f_int[6 * i + j] + (drag[3 * i + j] - f_mag[3 * i + j])
+            f_int[6 * i + j] = v
+            v *= length
+            st += v * v
+        for j in range(3, 6):
+            v = f_int[6 * i + j]
+            sr += v * v
+    s = st + sr
+    if not math.isfinite(s):
+        return -1.0
+    return math.sqrt(s) / moment_scale

@@ -227,10 +227,22 @@ class StepProblem:
 
     def residual(self, u, Q):
         """Residual of the step equation at ``(X0 + u, Q)``: ``(r, |r|, drag, f_mag)``,
-        ``|r|`` in units of the moment scale; ``(None,) * 4`` if not finite."""
+        ``|r|`` in units of the moment scale; ``(None,) * 4`` if not finite. With
+        the compiled kernels the sum and its norm are one loop
+        (:func:`._kernels.residual`)."""
         m = self.model
         X = self.X0 + u
         t0 = _time.perf_counter()
+        if _jit.enabled():
+            f_int = m.shell.internal_force(X, Q)
+            self.timings["shell_assembly"] += _time.perf_counter() - t0
+            f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
+            drag = self.D @ self.drag_velocity(u).ravel()
+            rn = _kernels().residual(f_int, drag, f_mag.ravel(), float(m.params.length),
+                                     float(m.moment_scale))
+            if rn < 0.0:
+                return None, None, None, None
+            return f_int, rn, drag, f_mag
         f_int, _ = m.shell.forces(X, Q, tangent=False)
         self.timings["shell_assembly"] += _time.perf_counter() - t0
         f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
