@@ -22,9 +22,8 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-import scipy.linalg as sla
 
-from .problem import Tangent
+from .problem import Tangent, solve_tangent
 
 __all__ = ["NewtonResult", "newton", "damped_newton", "pseudo_transient"]
 
@@ -223,7 +222,7 @@ def damped_newton(problem, max_iterations=None, start=None, progress_r0=None, re
         lu = problem.factor_tangent(X0 + u, Q)
         if lu is None:
             return _globalized()
-        delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
+        delta = -sc * solve_tangent(lu, sc * r)
         if not np.all(np.isfinite(delta)):
             return _globalized()
         _report(reporter, r0, rn)
@@ -266,7 +265,7 @@ def pseudo_transient(problem, reporter=None):
         lu = problem.factor_tangent(problem.X0 + u, Q, extra=1.0 / tau)
         if lu is None:
             return _globalized()
-        delta = -sc * sla.lu_solve(lu, sc * r, check_finite=False)
+        delta = -sc * solve_tangent(lu, sc * r)
         if not np.all(np.isfinite(delta)):
             return _globalized()
         u1, Q1 = problem.update(u, Q, delta)

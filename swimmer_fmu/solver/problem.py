@@ -29,17 +29,23 @@ from ..stokes import single_layer_matrix_unchecked
 from ..stokes.operator import _drag_from_lu
 from .options import SolverOptions
 
-__all__ = ["Drag", "StepProblem", "Tangent", "drag_matrix", "rigid_rotation"]
+__all__ = ["Drag", "StepProblem", "Tangent", "drag_matrix", "rigid_rotation", "solve_tangent"]
 
 
-def _lu_solve(lu, b):
-    """``sla.lu_solve(lu, b, check_finite=False)`` of real factors: the same LAPACK
-    routine (getrs), called without the wrapper's checks and conversions, which
-    cost more than the solve itself on the small systems of a step."""
-    x, info = _dgetrs(lu[0], lu[1], b)
+def _lu_solve(lu, b, trans=0):
+    """``sla.lu_solve(lu, b, trans, check_finite=False)`` of real factors: the same
+    LAPACK routine (getrs), called without the wrapper's checks and conversions,
+    which cost more than the solve itself on the small systems of a step."""
+    x, info = _dgetrs(lu[0], lu[1], b, trans=trans)
     if info != 0:
         raise ValueError(f"illegal value in argument {-info} of getrs")
     return x
+
+
+def solve_tangent(lu, b):
+    """``K^-1 b`` from the factors :meth:`StepProblem.factor_tangent` returns (those
+    of ``K^T``)."""
+    return _lu_solve(lu, b, trans=1)
 
 
 def _kernels():
@@ -82,7 +88,7 @@ class Tangent:
         R = self.R
         if R is not None:
             r = (r.reshape(-1, 3) @ R).ravel()                      # P^T r
-        x = _lu_solve(self.lu, sc * r)
+        x = solve_tangent(self.lu, sc * r)
         x *= sc
         if R is not None:
             x = (x.reshape(-1, 3) @ R.T).ravel()                    # P x
@@ -105,25 +111,30 @@ class Drag:
     needs it, once per configuration. :meth:`turned` gives the operator of the
     film turned by ``R``, ``P D P^T`` (the Stokes operator is objective), from
     the same factors. ``work``: the scratch arrays of the single-layer assembly
-    (:class:`swimmer_fmu.stokes.compiled.Workspace`) that the caller keeps.
+    (:class:`swimmer_fmu.stokes.compiled.Workspace`) that the caller keeps;
+    ``buffers``: a :class:`~swimmer_fmu.solver.buffers.BufferPool` for the matrix
+    and the drag matrix (None: new arrays).
     """
 
-    def __init__(self, model, X, timings, *, work=None, _base=None, R=None):
+    def __init__(self, model, X, timings, *, work=None, buffers=None, _base=None, R=None):
         self.R = R
         self._turned = None
         if _base is not None:
             self._base = _base
             return
         t0 = _time.perf_counter()
-        G = single_layer_matrix_unchecked(np.ascontiguousarray(X, dtype=float),
-                                          model.triangles, float(model.params.viscosity),
-                                          work=work)
+        n3 = 3 * model.n_nodes
+        G = single_layer_matrix_unchecked(
+            np.ascontiguousarray(X, dtype=float), model.triangles,
+            float(model.params.viscosity), work=work,
+            out=None if buffers is None else buffers.take((n3, n3), "F"))
         t1 = _time.perf_counter()
         lu = sla.lu_factor(G, overwrite_a=True, check_finite=False)
         timings["fluid_assembly"] += t1 - t0
         timings["fluid_factorization"] += _time.perf_counter() - t1
         # shared by the turned copies: factors, Mt, timings and the matrix once formed
-        self._base = {"lu": lu, "mt": model.mt, "timings": timings, "D": None}
+        self._base = {"lu": lu, "mt": model.mt, "timings": timings, "D": None,
+                      "buffers": buffers}
 
     def turned(self, R):
         """The operator of the film turned by ``R`` (3, 3) (further, if turned already)."""
@@ -145,7 +156,9 @@ class Drag:
         b = self._base
         if b["D"] is None:
             t0 = _time.perf_counter()
-            b["D"] = _drag_from_lu(b["lu"], b["mt"])
+            n3 = b["lu"][0].shape[0]
+            b["D"] = _drag_from_lu(b["lu"], b["mt"], None if b["buffers"] is None
+                                   else b["buffers"].take((n3, n3)))
             b["timings"]["fluid_factorization"] += _time.perf_counter() - t0
         D, R = b["D"], self.R
         if R is not None:
@@ -196,6 +209,8 @@ class StepProblem:
     timings : dict
         Wall-time accumulators (``shell_assembly``, ``tangent_assembly``,
         ``newton_solve``), added to in place.
+    buffers : BufferPool or None
+        Where the tangent and its temporaries come from (None: new arrays).
 
     Attributes
     ----------
@@ -203,8 +218,10 @@ class StepProblem:
         Tangent factorizations made so far.
     """
 
-    def __init__(self, model, dt, B_vec, X0, Q0, D, frame=None, options=None, timings=None):
+    def __init__(self, model, dt, B_vec, X0, Q0, D, frame=None, options=None, timings=None,
+                 buffers=None):
         n = model.n_nodes
+        self.buffers = buffers
         self.model = model
         self.dt = dt
         self.B_vec = B_vec
@@ -219,6 +236,10 @@ class StepProblem:
         self.timings = {"shell_assembly": 0.0, "tangent_assembly": 0.0,
                         "newton_solve": 0.0} if timings is None else timings
         self.factorizations = 0
+
+    def _buffer(self, shape):
+        """A C-ordered float64 array of ``shape`` (content undefined) from the pool."""
+        return np.empty(shape) if self.buffers is None else self.buffers.take(shape)
 
     @property
     def tol(self):
@@ -293,16 +314,18 @@ class StepProblem:
         ax = np.abs(X)
         q = np.ones((n, 6))
         q[:, :3] = ax
-        noise = np.abs(K) @ q.ravel() + f_abs
+        noise = np.abs(K, out=self._buffer(K.shape)) @ q.ravel() + f_abs
         km = np.einsum("eij,ej->ei", np.abs(Km), ax[m.mag_tri].reshape(-1, 9))
         tn = np.bincount(m.mag_dofs.ravel(), km.ravel(), 3 * n)
-        tn += np.abs(self.drag_matrix()) @ np.abs(np.asarray(vel).ravel())
+        D = self.drag_matrix()
+        tn += np.abs(D, out=self._buffer(D.shape)) @ np.abs(np.asarray(vel).ravel())
         tn += magnetics.magnetic_force_magnitudes(X, m.mag_tri, m.mag_m, self.B_vec).ravel()
         noise[m.tdof] += tn
         return eps * m.residual_norm(noise)
 
     def factor_tangent(self, X, Q, extra=0.0, vel=None):
-        """LU factors of the coupled tangent at (X, Q), units equilibrated.
+        """LU factors of the coupled tangent at (X, Q), units equilibrated: those of
+        its transpose, which :func:`solve_tangent` solves with.
 
         The tangent is ``K_shell + P_t^T (D (I (1 / dt + extra) + [spin x]) - K_mag) P_t``
         (6N, 6N); rows and columns of translations are scaled by the film length
@@ -313,7 +336,8 @@ class StepProblem:
         """
         m = self.model
         t0 = _time.perf_counter()
-        _, Kt, f_abs = m.shell.assemble_dense(X, Q, True)
+        n6 = 6 * m.n_nodes
+        _, Kt, f_abs = m.shell.assemble_dense(X, Q, True, out=self._buffer((n6, n6)))
         t1 = _time.perf_counter()
         A, Km = self.translation_block(X, extra)
         if vel is None:
@@ -330,7 +354,10 @@ class StepProblem:
         Kt *= sc[None, :]
         t2 = _time.perf_counter()
         try:
-            lu = sla.lu_factor(Kt, overwrite_a=True, check_finite=False)
+            # K^T: the transpose of the C-ordered K is Fortran-ordered, which LAPACK
+            # factorizes in place; K itself it would first copy into Fortran order
+            # (a strided copy that costs as much as the factorization on 20 x 4)
+            lu = sla.lu_factor(Kt.T, overwrite_a=True, check_finite=False)
         except (sla.LinAlgError, ValueError):
             return None
         t3 = _time.perf_counter()
@@ -346,10 +373,11 @@ class StepProblem:
         element blocks ``K_mag`` (Em, 9, 9)."""
         m = self.model
         D = self.drag_matrix()
-        A = D * (1.0 / self.dt + extra)
+        A = np.multiply(D, 1.0 / self.dt + extra, out=self._buffer(D.shape))
         if self.spin.any():
             n3 = D.shape[0]
-            A += (D.reshape(n3, -1, 3) @ skew(self.spin)).reshape(n3, n3)
+            A += np.matmul(D.reshape(n3, -1, 3), skew(self.spin),
+                           out=self._buffer((n3, n3 // 3, 3))).reshape(n3, n3)
         Km = magnetics.magnetic_stiffness(X, m.mag_tri, m.mag_m, self.B_vec)
         np.subtract.at(A.reshape(-1), m.mag_flat, Km.ravel())
         return A, Km

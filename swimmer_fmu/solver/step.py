@@ -21,6 +21,7 @@ from ..stokes.compiled import Workspace
 from .coldstart import twist_start
 from .newton import damped_newton, newton, pseudo_transient
 from .options import Globalize
+from .buffers import BufferPool
 from .problem import Drag, StepProblem, _cross, rigid_rotation
 from .state import SwimmerState
 
@@ -137,6 +138,7 @@ class Stepper:
                         "shell_assembly": 0.0, "tangent_assembly": 0.0, "newton_solve": 0.0}
         self._drag_cache = None
         self._fluid_work = Workspace()   # scratch of the single-layer assembly
+        self._buffers = BufferPool()      # the large matrices of the steps
         self._tangent = None    # of the last converged step (options.reuse_tangent)
 
     def forget(self):
@@ -150,7 +152,7 @@ class Stepper:
         configuration and reuses it."""
         if self._drag_cache is not None and np.array_equal(self._drag_cache[0], X0):
             return self._drag_cache[1]
-        D = Drag(self.model, X0, self.timings, work=self._fluid_work)
+        D = Drag(self.model, X0, self.timings, work=self._fluid_work, buffers=self._buffers)
         self._drag_cache = (X0.copy(), D)
         return D
 
@@ -188,7 +190,7 @@ class Stepper:
             spin = np.array([dphi / dt, 0.0, 0.0]) if default else (dphi / dt) * step.axis
             frame = (_cross(np.broadcast_to(spin, X0.shape), X0) + (X0 - X0 @ Rn.T) / dt, spin)
         problem = StepProblem(m, dt, step.vector, X0, st.rotations, D, frame, self.options,
-                              self.timings)
+                              self.timings, self._buffers)
         c0 = m.weights @ X0
         # predictor: the film turned rigidly with the field about its centroid,
         # plus the rigid turn and the centroid velocity of the last step, both
