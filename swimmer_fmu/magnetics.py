@@ -267,8 +267,16 @@ def element_moments(positions, triangles, moments_ref):
     if _compiled():
         X = np.ascontiguousarray(positions, float)
         tri = np.ascontiguousarray(triangles, np.int64)
+        m = np.ascontiguousarray(moments_ref, float)
+        # the loop reads what these index: out of range, the array form's IndexError
+        if (X.ndim != 2 or X.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3
+                or m.shape != (tri.shape[0], 3)
+                or (tri.size and (tri.min() < -X.shape[0] or tri.max() >= X.shape[0]))):
+            raise IndexError(f"element_moments: positions {X.shape}, triangles {tri.shape} "
+                             f"(indices within the positions) and moments {m.shape} "
+                             "(one per triangle) do not fit")
         out = np.empty((tri.shape[0], 3))
-        _kernels().element_moments(X, tri, np.ascontiguousarray(moments_ref, float), out)
+        _kernels().element_moments(X, tri, m, out)
         return out
     E = element_frames(np.asarray(positions, float)[np.asarray(triangles)])
     return np.einsum("eij,ej->ei", E, moments_ref)

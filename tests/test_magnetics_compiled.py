@@ -99,3 +99,23 @@ print("ok")
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "ok"
+
+
+@needs_numba
+@pytest.mark.parametrize("nx, ny", [(10, 2), (20, 4)])
+def test_compiled_element_moments_equal_the_array_form(nx, ny, monkeypatch):
+    m, x = film_state(nx, ny)
+    got = mg.element_moments(x, m.mag_tri, m.mag_m)
+    monkeypatch.setenv(_jit.ENV, "0")
+    want = mg.element_moments(x, m.mag_tri, m.mag_m)
+    assert got.shape == want.shape == (m.mag_tri.shape[0], 3)
+    assert relative(got, want) < 1e-13
+
+
+@pytest.mark.parametrize("env", ["1", "0"])
+def test_element_moments_refuse_an_index_outside_the_positions(env, monkeypatch):
+    """Both forms raise IndexError (the compiled loop would read past the array)."""
+    monkeypatch.setenv(_jit.ENV, env)
+    X = np.zeros((5, 3))
+    with pytest.raises(IndexError):
+        mg.element_moments(X, np.array([[0, 1, 5]]), np.ones((1, 3)))

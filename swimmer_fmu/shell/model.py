@@ -199,14 +199,14 @@ class ShellModel:
 
     def internal_force(self, positions, rotations):
         """The assembled internal force alone, ``forces(positions, rotations,
-        tangent=False)[0]`` (6N,): the same numbers, with the compiled kernels
-        by the shortest path (Newton evaluates it at every iteration). The
-        arguments must be float64 (N, 3) and (N, 3, 3) arrays."""
+        tangent=False)[0]`` (6N,), a new array: the same numbers, with the compiled
+        kernels by the shortest path (Newton evaluates it at every iteration)."""
+        x, R = self._check_state(positions, rotations)
         if not _compiled.enabled():
-            return self.assemble(positions, rotations, False)[0]
+            return self.assemble(x, R, False)[0]
         k = _compiled.kernels()
         fe = np.empty((self.n_elements, 18))
-        k.element_forces(np.ascontiguousarray(positions), np.ascontiguousarray(rotations),
+        k.element_forces(np.ascontiguousarray(x), np.ascontiguousarray(R),
                          self._tri64, self._R0, self._X0, self.local_stiffness, fe)
         f = np.empty(self.n_dofs)
         k.scatter(self._tri64, fe, _NO_TANGENTS, f, np.empty(self.n_dofs), _NO_MATRIX, False)

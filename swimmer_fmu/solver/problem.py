@@ -254,23 +254,17 @@ class StepProblem:
         m = self.model
         X = self.X0 + u
         t0 = _time.perf_counter()
+        r = m.shell.internal_force(X, Q)            # a new array: the residual is made in it
+        self.timings["shell_assembly"] += _time.perf_counter() - t0
+        f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
+        drag = self.D @ self.drag_velocity(u).ravel()
         if _jit.enabled():
-            f_int = m.shell.internal_force(X, Q)
-            self.timings["shell_assembly"] += _time.perf_counter() - t0
-            f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
-            drag = self.D @ self.drag_velocity(u).ravel()
-            rn = _kernels().residual(f_int, drag, f_mag.ravel(), float(m.params.length),
+            rn = _kernels().residual(r, drag, f_mag.ravel(), float(m.params.length),
                                      float(m.moment_scale))
             if rn < 0.0:
                 return None, None, None, None
-            return f_int, rn, drag, f_mag
-        f_int, _ = m.shell.forces(X, Q, tangent=False)
-        self.timings["shell_assembly"] += _time.perf_counter() - t0
-        f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
-        r = np.array(f_int, float, copy=True)
-        drag = self.D @ self.drag_velocity(u).ravel()
-        tdof = m.tdof
-        r[tdof] += drag - f_mag.ravel()
+            return r, rn, drag, f_mag
+        r[m.tdof] += drag - f_mag.ravel()
         if not np.all(np.isfinite(r)):
             return None, None, None, None
         return r, m.residual_norm(r), drag, f_mag
