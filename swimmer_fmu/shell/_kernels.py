@@ -133,6 +133,18 @@ def _local_force(w, X0, K, fl):
 
 
 @_inline
+def _nodal_output(N, M, gw, Rr, out):
+    """Element force out (18,) from the nodal forces N (3, 3) less their mean plus
+    the frame-spin term ``gw`` (3, 3) turned by Rr, and the moments M (3, 3)."""
+    for i in range(3):
+        nm = (N[0, i] + N[1, i] + N[2, i]) * _THIRD
+        for a in range(3):
+            out[6 * a + i] = (N[a, i] - nm + (gw[a, 0] * Rr[i, 0] + gw[a, 1] * Rr[i, 1]
+                                              + gw[a, 2] * Rr[i, 2]))
+            out[6 * a + 3 + i] = M[a, i]
+
+
+@_inline
 def _global_force(w, fl, out):
     """Element force in global axes (18,) from the local force fl (18,) and the
     kinematics in w (:func:`_kinematics`); ``w[4:7]`` scratch."""
@@ -172,12 +184,7 @@ def _global_force(w, fl, out):
     gw[0, 2] = ((x2 - x1) * Wl0 - (y1 - y2) * Wl1) * i2a
     gw[1, 2] = ((x0 - x2) * Wl0 - (y2 - y0) * Wl1) * i2a
     gw[2, 2] = ((x1 - x0) * Wl0 - (y0 - y1) * Wl1) * i2a
-    for i in range(3):
-        nm = (N[0, i] + N[1, i] + N[2, i]) * _THIRD
-        for a in range(3):
-            out[6 * a + i] = (N[a, i] - nm + (gw[a, 0] * Rr[i, 0] + gw[a, 1] * Rr[i, 1]
-                                              + gw[a, 2] * Rr[i, 2]))
-            out[6 * a + 3 + i] = M[a, i]
+    _nodal_output(N, M, gw, Rr, out)
 
 
 @_inline
@@ -489,12 +496,8 @@ def _fwd_output(w, dw, N, dN, M, dM, W, dW, out, dout):
             num = cx * Wl[0] - by * Wl[1]
             dnum = dcx * Wl[0] + cx * dWl[0, k] - dby * Wl[1] - by * dWl[1, k]
             dgw[a, 2, k] = dnum * i2a + num * di2a
+    _nodal_output(N, M, gw, Rr, out)
     for i in range(3):
-        nm = (N[0, i] + N[1, i] + N[2, i]) * _THIRD
-        for a in range(3):
-            out[6 * a + i] = (N[a, i] - nm + (gw[a, 0] * Rr[i, 0] + gw[a, 1] * Rr[i, 1]
-                                              + gw[a, 2] * Rr[i, 2]))
-            out[6 * a + 3 + i] = M[a, i]
         for k in range(D):
             dnm = (dN[0, i, k] + dN[1, i, k] + dN[2, i, k]) * _THIRD
             for a in range(3):
