@@ -130,8 +130,6 @@ def test_dense_assembly_equals_the_sparse_one(nx, ny, seed, large, monkeypatch):
             # the force alone: with or without the tangent, the same bits
             np.testing.assert_array_equal(f3, f)
             np.testing.assert_array_equal(fabs3, fabs)
-        # the internal force alone (Newton's residual): the same bits as assemble's
-        np.testing.assert_array_equal(model.internal_force(X, R), f3)
 
 
 def test_dense_assembly_refuses_a_wrong_out():

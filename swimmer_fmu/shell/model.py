@@ -21,10 +21,6 @@ __all__ = ["DEFAULT_DRILLING", "ShellModel"]
 
 DEFAULT_DRILLING = {"opt": 0.0, "allman": 1e-3}
 _CHUNK = 256          # elements per complex-step batch (bounds the complex-step work arrays)
-# the empty tangent arguments of the compiled scatter when it assembles forces only
-# (size zero: nothing is ever written to them)
-_NO_TANGENTS = np.empty((0, 18, 18))
-_NO_MATRIX = np.empty((0, 0))
 
 
 def _positive(name, value, what="a positive finite number"):
@@ -196,21 +192,6 @@ class ShellModel:
             scale = np.tile(np.r_[eps_x, eps_x, eps_x, eps_r, eps_r, eps_r], 3)
             Ke[sl] = np.swapaxes(f.imag, 1, 2) / scale
         return fe, Ke
-
-    def internal_force(self, positions, rotations):
-        """The assembled internal force alone, ``forces(positions, rotations,
-        tangent=False)[0]`` (6N,), a new array: the same numbers, with the compiled
-        kernels by the shortest path (Newton evaluates it at every iteration)."""
-        x, R = self._check_state(positions, rotations)
-        if not _compiled.enabled():
-            return self.assemble(x, R, False)[0]
-        k = _compiled.kernels()
-        fe = np.empty((self.n_elements, 18))
-        k.element_forces(np.ascontiguousarray(x), np.ascontiguousarray(R),
-                         self._tri64, self._R0, self._X0, self.local_stiffness, fe)
-        f = np.empty(self.n_dofs)
-        k.scatter(self._tri64, fe, _NO_TANGENTS, f, np.empty(self.n_dofs), _NO_MATRIX, False)
-        return f
 
     def forces(self, positions, rotations, tangent=True):
         """Assembled internal force and (optionally) consistent tangent.

@@ -29,7 +29,7 @@ from ..stokes import single_layer_matrix_unchecked
 from ..stokes.operator import _drag_from_lu
 from .options import SolverOptions
 
-__all__ = ["Drag", "StepProblem", "Tangent", "drag_matrix", "rigid_rotation", "solve_tangent"]
+__all__ = ["Drag", "StepProblem", "Tangent", "rigid_rotation", "solve_tangent"]
 
 
 def _lu_solve(lu, b, trans=0):
@@ -93,12 +93,6 @@ class Tangent:
         if R is not None:
             x = (x.reshape(-1, 3) @ R.T).ravel()                    # P x
         return -x
-
-
-def drag_matrix(model, X, timings):
-    """Drag matrix ``D = Mt Gf^-1`` (3N, 3N) of the film at ``X``: nodal forces on
-    the fluid of nodal velocities (``Gf`` the single-layer matrix there)."""
-    return Drag(model, X, timings).matrix()
 
 
 class Drag:
@@ -254,7 +248,7 @@ class StepProblem:
         m = self.model
         X = self.X0 + u
         t0 = _time.perf_counter()
-        r = m.shell.internal_force(X, Q)            # a new array: the residual is made in it
+        r = m.shell.assemble_dense(X, Q, False)[0]  # a new array: the residual is made in it
         self.timings["shell_assembly"] += _time.perf_counter() - t0
         f_mag = magnetics.magnetic_forces(X, m.mag_tri, m.mag_m, self.B_vec)
         drag = self.D @ self.drag_velocity(u).ravel()
