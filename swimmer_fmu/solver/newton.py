@@ -104,8 +104,9 @@ def newton(problem, u0=None, Q_start=None, far_stop=True, progress_r0=None, repo
     exceed the tolerance, and no iterate gets reliably below it. On coarse
     meshes the floor is far below the default tolerance and changes nothing.
     What a step reuses from the last one is passed in explicitly (``tangent``);
-    the swimmer drops it when its state is taken or restored, so a run restored
-    with ``set_state`` repeats the original one bit for bit.
+    the swimmer drops it at the start of every ``advance()`` or ``run()`` call and
+    when a state is restored, so a run restored with ``set_state`` repeats the
+    original one bit for bit.
 
     Parameters
     ----------

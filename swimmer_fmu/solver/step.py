@@ -18,10 +18,10 @@ import numpy as np
 from .. import magnetics
 from ..shell import rotation_update
 from ..stokes.compiled import Workspace
+from .buffers import BufferPool
 from .coldstart import twist_start
 from .newton import damped_newton, newton, pseudo_transient
 from .options import Globalize
-from .buffers import BufferPool
 from .problem import Drag, StepProblem, _cross, rigid_rotation
 from .state import SwimmerState
 
