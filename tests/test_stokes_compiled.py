@@ -219,14 +219,14 @@ def test_a_kept_workspace_changes_nothing():
 @needs_numba
 def test_compiled_edges_are_those_of_the_array_form():
     """Same edges in the same order (the far-field sums follow it), sides, edge
-    weights; the node-triangle and node-edge lists."""
+    weights; the node-triangle lists."""
     from swimmer_fmu.mesh import sphere_mesh
     from swimmer_fmu.stokes import _kernels, quadrature as q
     for tri in (film_state(10, 2)[0].triangles, sphere_mesh(1.0, 1).triangles):
         tri = np.ascontiguousarray(tri, np.int64)
         N = int(tri.max()) + 1
         area = np.linspace(1.0, 2.0, tri.shape[0])
-        ptr, elem, loc, edges, side, w_edge, nptr, nedge = _kernels.topology(tri, N, area)
+        ptr, elem, loc, edges, side, w_edge = _kernels.topology(tri, N, area)
         want_edges, want_side = q.edges_of(tri)
         np.testing.assert_array_equal(edges, want_edges)
         np.testing.assert_array_equal(side, want_side)
@@ -234,10 +234,6 @@ def test_compiled_edges_are_those_of_the_array_form():
         np.testing.assert_array_equal(w_edge, want_w.max(axis=1).toarray().ravel())
         np.testing.assert_array_equal(np.sort(elem[ptr[3]:ptr[4]]), elem[ptr[3]:ptr[4]])
         assert (tri[elem, loc] == np.repeat(np.arange(N), np.diff(ptr))).all()
-        at = np.repeat(np.arange(N), np.diff(nptr))
-        assert ((edges[nedge] == at[:, None]).any(axis=1)).all()
-        assert all((np.diff(nedge[nptr[i]:nptr[i + 1]]) > 0).all() for i in range(N))
-        assert nedge.size == 2 * edges.shape[0]
 
 
 @needs_numba

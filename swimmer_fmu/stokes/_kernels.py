@@ -409,8 +409,7 @@ def topology(tri, N, area):
     local vertex ``loc``); the edges (M, 2), (u, v) with u < v in the order
     ``np.unique`` sorts them, and the edge of each triangle side k = (k, k+1)
     (E, 3), as :func:`.quadrature.edges_of`; the far-field weight of each edge
-    midpoint (M,), ``A_T / 6`` summed in the order of :func:`.quadrature.midpoint_weights`;
-    the edges of each node, ascending (CSR ``nptr`` (N+1,), ``nedge``)."""
+    midpoint (M,), ``A_T / 6`` summed in the order of :func:`.quadrature.midpoint_weights`."""
     E = tri.shape[0]
     ptr = np.zeros(N + 1, np.int64)
     for e in range(E):
@@ -452,18 +451,6 @@ def topology(tri, N, area):
         for t in range(eptr[u], eptr[u + 1]):
             edges[t, 0] = u
             edges[t, 1] = nb[t]
-    nptr = np.zeros(N + 1, np.int64)          # the edges of each node, ascending
-    for t in range(cnt):
-        nptr[edges[t, 0] + 1] += 1
-        nptr[edges[t, 1] + 1] += 1
-    for i in range(N):
-        nptr[i + 1] += nptr[i]
-    nedge = np.empty(2 * cnt, np.int64)
-    fill = nptr[:-1].copy()
-    for t in range(cnt):
-        for q in range(2):
-            nedge[fill[edges[t, q]]] = t
-            fill[edges[t, q]] += 1
     side = np.empty((E, 3), np.int64)
     w_edge = np.zeros(cnt)
     for e in range(E):
@@ -474,18 +461,18 @@ def topology(tri, N, area):
                 if nb[t] == v:
                     side[e, k] = t
             w_edge[side[e, k]] += area[e] / 6.0
-    return ptr, elem, loc, edges, side, w_edge, nptr, nedge
+    return ptr, elem, loc, edges, side, w_edge
 
 
 @_jit
-def far_field(nodes, edges, w_edge, nptr, nedge, out):
+def far_field(nodes, edges, w_edge, out):
     """Far field of all pairs into ``out`` (N, 3, N, 3), ``out[b, k, i, j] = G[3i+j, 3b+k]``:
-    ``sum_m w_m K_jk(x_i - m)`` over the edges m at b (``nedge[nptr[b]:nptr[b+1]]``),
-    ascending, as :func:`.quadrature.far_field_rows` sums them (sparse product).
+    ``sum_m w_m K_jk(x_i - m)`` over the edges m at b in ascending order, as
+    :func:`.quadrature.far_field_rows` sums them (sparse product).
     The Stokeslets of an edge's midpoint at all nodes are evaluated once (a pass
     whose square roots and divisions run in vector lanes) and added to the column
     blocks of both its ends; the edges go in ascending order, so every block sums
-    its edges in the same order as one block at a time would (the same bits)."""
+    its own edges in that order."""
     N = nodes.shape[0]
     M = edges.shape[0]
     K = np.empty((6, N))

@@ -128,8 +128,8 @@ def single_layer(nodes, triangles, scale, eta_near, eta_far, n_angular, n_near, 
     blocks = out.T.reshape(n, 3, n, 3)          # a view: blocks[b, k, i, j] = G[3i+j, 3b+k]
     k = _k()
     area, cent, radii = k.geometry(nodes, tri)
-    ptr, elem, loc, edges, _, w_edge, nptr, nedge = k.topology(tri, n, area)
-    k.far_field(nodes, edges, w_edge, nptr, nedge, blocks)
+    ptr, elem, loc, edges, _, w_edge = k.topology(tri, n, area)
+    k.far_field(nodes, edges, w_edge, blocks)
     si, se, sv, gi, ge = k.pair_lists(nodes, tri, cent, (float(eta_near) * radii) ** 2,
                                       (float(eta_far) * radii) ** 2, ptr, elem, loc)
     work = Workspace() if work is None else work
