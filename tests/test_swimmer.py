@@ -628,6 +628,84 @@ def test_a_periodic_step_costs_one_factorization(design):
     assert counts == [1] * p.steps_per_period
 
 
+def _step_calls(sim, k, counts=None):
+    """``k`` nominal steps, one ``advance()`` call each (as the FMU's doStep)."""
+    for _ in range(k):
+        sim.advance(sim.dt)
+        if counts is not None:
+            counts.append(sim.last_factorizations)
+
+
+@pytest.mark.parametrize("design", ["unidirectional", "bidirectional"])
+def test_the_tangent_is_reused_across_calls(design):
+    """One ``advance()`` call per step in the periodic state: the state carries the
+    factorized tangent (its chord) from call to call, so a period costs fewer
+    factorizations than one per step (measured: none of 16 unidirectional, 5 of 16
+    bidirectional), and lands on the same states as a fresh factorization every
+    step, to the Newton tolerance."""
+    p, sim = _periodic(design, nx=10, ny=2, steps_per_period=16)
+    start = sim.get_state()
+    assert start.chord is not None
+    counts = []
+    _step_calls(sim, p.steps_per_period, counts)
+    fresh = Swimmer(p, options=SolverOptions(reuse_tangent=False))
+    fresh.set_state(start)
+    fresh_counts = []
+    _step_calls(fresh, p.steps_per_period, fresh_counts)
+    assert fresh_counts == [1] * p.steps_per_period
+    assert sum(counts) < p.steps_per_period // 2, counts
+    np.testing.assert_allclose(sim.positions, fresh.positions, rtol=0, atol=1e-9 * p.length)
+    assert fresh.get_state().chord is None
+
+
+def test_a_restored_state_repeats_the_run_bit_for_bit_however_the_calls_are_cut():
+    """From a state saved mid-run, with a chord whose factors the restoring swimmer
+    does not hold (another swimmer, or the state from bytes: it forms them again
+    from the anchor) or does (the same swimmer): the same positions, bit for bit,
+    as the original run, whether the rest comes in one call per step or in one
+    call."""
+    p, sim = _periodic("bidirectional", nx=10, ny=2)
+    h = sim.dt
+    _step_calls(sim, 3)
+    saved = sim.get_state()
+    assert saved.chord is not None
+    _step_calls(sim, 5)
+    ref = sim.positions.copy()
+    other = Swimmer(p)
+    other.set_state(saved)
+    counts = []
+    _step_calls(other, 5, counts)
+    np.testing.assert_array_equal(other.positions, ref)
+    assert counts[0] >= 1        # the chord's factors were formed again
+    again = Swimmer(p)
+    again.set_state(SwimmerState.from_bytes(saved.to_bytes()))
+    _step_calls(again, 5)
+    np.testing.assert_array_equal(again.positions, ref)
+    sim.set_state(saved)
+    _step_calls(sim, 5)
+    np.testing.assert_array_equal(sim.positions, ref)
+    # the same steps in one call (five steps of exactly h: 5 h / 5 == h here)
+    assert (5 * h) / 5 == h
+    one = Swimmer(p)
+    one.set_state(saved)
+    one.advance(5 * h)
+    np.testing.assert_array_equal(one.positions, ref)
+
+
+def test_a_changed_input_starts_the_next_step_afresh():
+    """The chord is of the inputs it was formed with: after a reversal (or a new
+    field) the first step factorizes afresh, as a step with the reuse off does."""
+    p, sim = _periodic("unidirectional", nx=10, ny=2)
+    start = sim.get_state()
+    for change in ({"direction": -1}, {"field": 0.5 * p.field}):
+        sim.set_state(start)
+        sim.advance(sim.dt, **change)
+        fresh = Swimmer(p, options=SolverOptions(reuse_tangent=False))
+        fresh.set_state(start)
+        fresh.advance(fresh.dt, **change)
+        np.testing.assert_array_equal(sim.positions, fresh.positions)
+
+
 def test_exact_rigid_update_changes_the_newton_path_not_the_solution():
     """The same period with the plain additive update of the translations
     (``SolverOptions(exact_rigid_update=False)``) lands on the same state to

@@ -23,7 +23,7 @@ from typing import Optional
 
 import numpy as np
 
-from .problem import Tangent, solve_tangent
+from .problem import solve_tangent
 
 __all__ = ["NewtonResult", "newton", "damped_newton", "pseudo_transient"]
 
@@ -103,10 +103,9 @@ def newton(problem, u0=None, Q_start=None, far_stop=True, progress_r0=None, repo
     of the summed element forces, set by the rounding of the node positions, can
     exceed the tolerance, and no iterate gets reliably below it. On coarse
     meshes the floor is far below the default tolerance and changes nothing.
-    What a step reuses from the last one is passed in explicitly (``tangent``);
-    the swimmer drops it at the start of every ``advance()`` or ``run()`` call and
-    when a state is restored, so a run restored with ``set_state`` repeats the
-    original one bit for bit.
+    What a step reuses from the last one is passed in explicitly (``tangent``):
+    the swimmer keeps it in the state (:class:`~swimmer_fmu.solver.state.Chord`), so
+    that a run restored with ``set_state`` repeats the original one bit for bit.
 
     Parameters
     ----------
@@ -154,12 +153,10 @@ def newton(problem, u0=None, Q_start=None, far_stop=True, progress_r0=None, repo
             return out
         if tangent is None or rn > 0.2 * rn_prev:
             out.tangent = tangent = None
-            fac = problem.factor_tangent(X, Q, vel=problem.drag_velocity(u))
-            if fac is None:
+            tangent = problem.chord_factors(u, Q)
+            if tangent is None:
                 return out
-            lu, floor = fac
-            out.floor = floor
-            tangent = Tangent(lu, floor, problem.dt)
+            out.floor = floor = tangent.floor
         out.tangent = tangent
         rn_prev = rn
         t2 = _time.perf_counter()

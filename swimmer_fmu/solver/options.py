@@ -78,8 +78,10 @@ class SolverOptions:
         :class:`~swimmer_fmu.solver.problem.Tangent`), and refactorize only when an
         iteration with it does not lower the residual fivefold. The same implicit
         step to the Newton tolerance, another Newton path; False factorizes
-        afresh in every step. The reuse stays within one ``advance()`` or ``run()``
-        call, so that each call is a function of the state it starts from.
+        afresh in every step. The state keeps where the tangent was formed
+        (:class:`~swimmer_fmu.solver.state.Chord`), so the reuse carries over from one
+        ``advance()`` call to the next while the inputs stay the same, and each call
+        stays a function of the state it starts from.
     """
 
     far_turn: float = 5.0

@@ -28,6 +28,7 @@ from ..shell import rotation_update
 from ..stokes import single_layer_matrix_unchecked
 from ..stokes.operator import _drag_from_lu
 from .options import SolverOptions
+from .state import TangentAnchor
 
 __all__ = ["Drag", "StepProblem", "Tangent", "rigid_rotation", "solve_tangent"]
 
@@ -72,16 +73,19 @@ class Tangent:
         Step length it belongs to (its drag term is ``D / dt``), s.
     R : (3, 3) float or None
         Turn from where it was factorized to where it is used (None: none).
+    anchor : TangentAnchor or None
+        Where it was factorized (:meth:`StepProblem.anchor`), for the state to keep.
     """
 
-    __slots__ = ("lu", "floor", "dt", "R")
+    __slots__ = ("lu", "floor", "dt", "R", "anchor")
 
-    def __init__(self, lu, floor, dt, R=None):
-        self.lu, self.floor, self.dt, self.R = lu, floor, dt, R
+    def __init__(self, lu, floor, dt, R=None, anchor=None):
+        self.lu, self.floor, self.dt, self.R, self.anchor = lu, floor, dt, R, anchor
 
     def turned(self, R):
         """The same factors used for the film turned further by ``R`` (3, 3)."""
-        return Tangent(self.lu, self.floor, self.dt, R if self.R is None else R @ self.R)
+        return Tangent(self.lu, self.floor, self.dt, R if self.R is None else R @ self.R,
+                       self.anchor)
 
     def solve(self, r, sc):
         """Newton increment ``-K^-1 r`` (6N,), ``sc`` the unit equilibration."""
@@ -205,6 +209,9 @@ class StepProblem:
         ``newton_solve``), added to in place.
     buffers : BufferPool or None
         Where the tangent and its temporaries come from (None: new arrays).
+    start : SwimmerState or None
+        The state the step starts from (its inputs and configuration), which a
+        factorized tangent's :meth:`anchor` records; None: the tangents have none.
 
     Attributes
     ----------
@@ -213,8 +220,9 @@ class StepProblem:
     """
 
     def __init__(self, model, dt, B_vec, X0, Q0, D, frame=None, options=None, timings=None,
-                 buffers=None):
+                 buffers=None, start=None):
         n = model.n_nodes
+        self.start = start
         self.buffers = buffers
         self.model = model
         self.dt = dt
@@ -310,6 +318,25 @@ class StepProblem:
         tn += magnetics.magnetic_force_magnitudes(X, m.mag_tri, m.mag_m, self.B_vec).ravel()
         noise[m.tdof] += tn
         return eps * m.residual_norm(noise)
+
+    def anchor(self, u, Q):
+        """Where a tangent factorized at the iterate ``(u, Q)`` comes from
+        (:class:`~swimmer_fmu.solver.state.TangentAnchor`), None if this problem was
+        not built from a state (``start``)."""
+        st = self.start
+        if st is None:
+            return None
+        return TangentAnchor(self.dt, st.phase, st.field, st.direction, st.field_frame,
+                             st.positions, st.rotations, u, Q)
+
+    def chord_factors(self, u, Q):
+        """The factorized tangent at the iterate ``(u, Q)`` as Newton forms it
+        (:class:`Tangent`, with its round-off floor and anchor), None if it fails."""
+        fac = self.factor_tangent(self.X0 + u, Q, vel=self.drag_velocity(u))
+        if fac is None:
+            return None
+        lu, floor = fac
+        return Tangent(lu, floor, self.dt, anchor=self.anchor(u, Q))
 
     def factor_tangent(self, X, Q, extra=0.0, vel=None):
         """LU factors of the coupled tangent at (X, Q), units equilibrated: those of

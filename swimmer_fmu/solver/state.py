@@ -17,8 +17,8 @@ import numpy as np
 
 from ..magnetics import DEFAULT_FRAME, is_default_frame
 
-__all__ = ["SwimmerState", "SwimmerConvergenceError", "check_state_values", "extended_track",
-           "track_velocity"]
+__all__ = ["Chord", "SwimmerState", "SwimmerConvergenceError", "TangentAnchor",
+           "check_state_values", "extended_track", "track_velocity"]
 
 
 class SwimmerConvergenceError(RuntimeError):
@@ -36,6 +36,108 @@ class SwimmerConvergenceError(RuntimeError):
         super().__init__(message)
         self.time = time
         self.dt = dt
+
+
+def _frozen(a, dtype=np.float64):
+    """A read-only C-contiguous copy."""
+    a = np.array(a, dtype=dtype, copy=True, order="C")
+    a.flags.writeable = False
+    return a
+
+
+class TangentAnchor:
+    """Where a factorized coupled tangent was formed: enough to form it again, bit
+    for bit (immutable, shared by the states that reuse the tangent).
+
+    A tangent is formed inside a step's Newton at an iterate ``(u, Q)`` of the step
+    that starts from ``positions`` and ``rotations`` with the field ``field``, its
+    angle ``phase``, ``direction`` and ``field_frame``, and lasts ``dt``. The swimmer
+    keeps the factors of the latest anchor; a state restored with another anchor
+    (from bytes, or an older one) has them formed again from these.
+
+    Attributes
+    ----------
+    dt, phase, field : float
+    direction : int
+    field_frame : (3, 3) float
+    positions : (N, 3) float
+    rotations, Q : (N, 3, 3) float
+    u : (N, 3) float
+    """
+
+    __slots__ = ("dt", "phase", "field", "direction", "field_frame", "positions",
+                 "rotations", "u", "Q")
+    _ARRAYS = ("field_frame", "positions", "rotations", "u", "Q")
+    _SCALARS = ("dt", "phase", "field", "direction")
+
+    def __init__(self, dt, phase, field, direction, field_frame, positions, rotations, u, Q):
+        object.__setattr__(self, "dt", float(dt))
+        object.__setattr__(self, "phase", float(phase))
+        object.__setattr__(self, "field", float(field))
+        object.__setattr__(self, "direction", int(direction))
+        for name, v in zip(self._ARRAYS, (field_frame, positions, rotations, u, Q)):
+            object.__setattr__(self, name, _frozen(v))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("a TangentAnchor is immutable")
+
+    def __reduce__(self):
+        return TangentAnchor, tuple(getattr(self, k) for k in self._SCALARS + self._ARRAYS)
+
+    def __eq__(self, other):
+        if not isinstance(other, TangentAnchor):
+            return NotImplemented
+        return all(getattr(self, k) == getattr(other, k) for k in self._SCALARS) and \
+            all(np.array_equal(getattr(self, k), getattr(other, k)) for k in self._ARRAYS)
+
+    __hash__ = object.__hash__
+
+    def __repr__(self):
+        return (f"TangentAnchor(dt={self.dt!r}, phase={self.phase!r}, field={self.field!r}, "
+                f"direction={self.direction!r}, nodes={self.positions.shape[0]})")
+
+
+class Chord:
+    """The tangent a state's next step starts its Newton with (chord iterations):
+    that formed at ``anchor``, turned since by ``turn`` (3, 3; None: not turned).
+
+    Immutable; :meth:`SwimmerState.copy` shares it. Kept in the state so that a
+    call continues from the state alone: the same calls from a restored state
+    repeat a run bit for bit, however the run was cut into calls.
+    """
+
+    __slots__ = ("anchor", "turn")
+
+    def __init__(self, anchor, turn=None):
+        object.__setattr__(self, "anchor", anchor)
+        object.__setattr__(self, "turn", None if turn is None else _frozen(turn))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("a Chord is immutable")
+
+    def __reduce__(self):
+        return Chord, (self.anchor, self.turn)
+
+    def __eq__(self, other):
+        if not isinstance(other, Chord):
+            return NotImplemented
+        if (self.turn is None) != (other.turn is None):
+            return False
+        return self.anchor == other.anchor and \
+            (self.turn is None or np.array_equal(self.turn, other.turn))
+
+    __hash__ = object.__hash__
+
+    def __repr__(self):
+        return f"Chord({self.anchor!r}, turned={self.turn is not None})"
+
+    def fits(self, state, dt):
+        """Whether a step of ``dt`` from ``state`` may start with it: the same step
+        length (to round-off: a host's grid points wobble in the last bit) and the
+        same inputs (field, direction, frame) as where it was formed."""
+        a = self.anchor
+        return abs(a.dt - dt) <= 1e-9 * dt and a.field == state.field and \
+            a.direction == state.direction and np.array_equal(a.field_frame, state.field_frame)
 
 
 _STATE_MAGIC = b"chiral-swimmer state 1\n"
@@ -75,6 +177,11 @@ class SwimmerState:
         sin phi e2)``, turning about n. Default ``magnetics.DEFAULT_FRAME``
         (e1 = +y, e2 = +z, n = +x); :meth:`to_bytes` writes it only when it is
         not the default, and a serialized state without it has the default.
+    chord : Chord or None
+        The factorized tangent the next step starts its Newton with (shared, not
+        copied: it is immutable); None: the next step factorizes afresh.
+        :meth:`to_bytes` writes where it was formed, and the swimmer forms it again
+        from that, so a run from a serialized state repeats the original.
     """
 
     time: float
@@ -89,6 +196,7 @@ class SwimmerState:
     fingerprint: str = ""
     angular_velocity: np.ndarray = dc_field(default_factory=lambda: np.zeros(3))
     field_frame: np.ndarray = dc_field(default_factory=lambda: np.array(DEFAULT_FRAME))
+    chord: Chord | None = None
 
     def copy(self):
         """A deep copy (arrays copied, scalars as plain Python numbers)."""
@@ -113,6 +221,10 @@ class SwimmerState:
             v = getattr(self, f.name)
             if f.name == "field_frame" and is_default_frame(v):
                 continue                      # the bytes of a default-frame state as before
+            if f.name == "chord":
+                if v is not None:
+                    _chord_to_dicts(v, scalars, arrays)
+                continue
             if isinstance(v, np.ndarray):
                 arrays[f.name] = np.ascontiguousarray(v)
             elif isinstance(v, (float, np.floating)):
@@ -145,7 +257,7 @@ class SwimmerState:
                 arrays = {name: z[name] for name in z.files}
         except Exception as exc:
             raise ValueError(f"corrupt serialized swimmer state: {exc}") from None
-        values = {}
+        values = {"chord": _chord_from_dicts(scalars, arrays)}
         for f in fields(cls):
             if f.name in arrays:
                 values[f.name] = arrays[f.name]
@@ -153,7 +265,7 @@ class SwimmerState:
                 kind, v = scalars[f.name]
                 values[f.name] = float.fromhex(v) if kind == "f" else v
         unknown = set(scalars) | set(arrays)
-        unknown -= {f.name for f in fields(cls)}
+        unknown -= {f.name for f in fields(cls) if f.name != "chord"}
         if unknown:
             raise ValueError(f"serialized swimmer state has unknown fields {sorted(unknown)}")
         try:
@@ -161,6 +273,72 @@ class SwimmerState:
         except TypeError as exc:
             raise ValueError(f"serialized swimmer state is incomplete: {exc}") from None
 
+
+
+_CHORD = "chord."   # prefix of the chord's entries in a serialized state
+
+
+def _chord_to_dicts(chord, scalars, arrays):
+    a = chord.anchor
+    scalars[_CHORD + "dt"] = ["f", a.dt.hex()]
+    scalars[_CHORD + "phase"] = ["f", a.phase.hex()]
+    scalars[_CHORD + "field"] = ["f", a.field.hex()]
+    scalars[_CHORD + "direction"] = ["i", a.direction]
+    for name in TangentAnchor._ARRAYS:
+        if name == "field_frame" and is_default_frame(a.field_frame):
+            continue                          # as the state's own frame
+        arrays[_CHORD + name] = getattr(a, name)
+    if chord.turn is not None:
+        arrays[_CHORD + "turn"] = chord.turn
+
+
+def _chord_from_dicts(scalars, arrays):
+    """The chord of a serialized state (its entries popped), None if it has none;
+    ValueError if it is incomplete."""
+    keys = [k for k in list(scalars) + list(arrays) if k.startswith(_CHORD)]
+    if not keys:
+        return None
+    try:
+        s = {k: scalars.pop(_CHORD + k) for k in TangentAnchor._SCALARS}
+        a = {k: arrays.pop(_CHORD + k) for k in TangentAnchor._ARRAYS
+             if k != "field_frame"}
+    except KeyError as exc:
+        raise ValueError(f"serialized swimmer state has an incomplete chord: no {exc}") \
+            from None
+    a["field_frame"] = arrays.pop(_CHORD + "field_frame", DEFAULT_FRAME)
+    turn = arrays.pop(_CHORD + "turn", None)
+    kinds = {"dt": "f", "phase": "f", "field": "f", "direction": "i"}
+    for k, (kind, v) in s.items():
+        if kind != kinds[k]:
+            raise ValueError(f"serialized swimmer state: chord.{k} has the wrong type")
+    try:
+        anchor = TangentAnchor(float.fromhex(s["dt"][1]), float.fromhex(s["phase"][1]),
+                               float.fromhex(s["field"][1]), int(s["direction"][1]), **a)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"serialized swimmer state: bad chord ({exc})") from None
+    return Chord(anchor, turn)
+
+
+def _check_chord(chord, n):
+    if chord is None:
+        return
+    if not isinstance(chord, Chord) or not isinstance(chord.anchor, TangentAnchor):
+        raise ValueError(f"state.chord must be a Chord or None, got {type(chord).__name__}")
+    a = chord.anchor
+    if not (math.isfinite(a.dt) and a.dt > 0 and math.isfinite(a.phase) and
+            math.isfinite(a.field) and a.field >= 0 and a.direction in (-1, 0, 1)):
+        raise ValueError(f"state.chord is insane (dt {a.dt!r}, phase {a.phase!r}, field "
+                         f"{a.field!r}, direction {a.direction!r})")
+    shapes = {"field_frame": (3, 3), "positions": (n, 3), "rotations": (n, 3, 3),
+              "u": (n, 3), "Q": (n, 3, 3)}
+    for name, shape in shapes.items():
+        v = getattr(a, name)
+        if v.shape != shape or not np.all(np.isfinite(v)):
+            raise ValueError(f"state.chord.anchor.{name} must be a finite float array of "
+                             f"shape {shape}, got shape {v.shape}")
+    if chord.turn is not None and (chord.turn.shape != (3, 3) or
+                                   not np.all(np.isfinite(chord.turn))):
+        raise ValueError("state.chord.turn must be a finite 3 x 3 array or None")
 
 
 def check_state_values(state, n):
@@ -199,6 +377,7 @@ def check_state_values(state, n):
             1e-9 * max(1.0, abs(state.time)):
         raise ValueError("state.track must be a finite (k >= 1, 4) array of [t, centroid] rows, "
                          "increasing in t and ending at state.time")
+    _check_chord(state.chord, n)
 
 
 

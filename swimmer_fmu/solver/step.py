@@ -22,8 +22,8 @@ from .buffers import BufferPool
 from .coldstart import twist_start
 from .newton import damped_newton, newton, pseudo_transient
 from .options import Globalize
-from .problem import Drag, StepProblem, _cross, rigid_rotation
-from .state import SwimmerState
+from .problem import Drag, StepProblem, Tangent, _cross, rigid_rotation
+from .state import Chord, SwimmerState
 
 __all__ = ["StepAttempt", "solve_step", "Stepper"]
 
@@ -139,13 +139,14 @@ class Stepper:
         self._drag_cache = None
         self._fluid_work = Workspace()   # scratch of the single-layer assembly
         self._buffers = BufferPool()      # the large matrices of the steps
-        self._tangent = None    # of the last converged step (options.reuse_tangent)
+        # the factors of the latest tangent anchor (TangentAnchor, Tangent), and
+        # whether the last try of the current step failed (the next starts afresh)
+        self._factors = None
+        self._failed = False
 
-    def forget(self):
-        """Drop what the next step would reuse from the last (its tangent): the
-        swimmer does at the start of each advance() or run() and on set_state(), so
-        that a call continues from the state alone."""
-        self._tangent = None
+    def begin_step(self):
+        """A new step starts: its first try may start from the state's chord."""
+        self._failed = False
 
     def _drag(self, X0):
         """The drag matrix at ``X0``; a retried (cut) step starts from the same
@@ -176,9 +177,42 @@ class Stepper:
         periodic state does not depend on dt. ``'backward_euler'``:
         ``v = (X - X0) / dt`` with ``D(X0)``.
         """
+        problem, step, c0 = self._problem(st, dt, self._drag(st.positions))
+        X0, Rn, default = problem.X0, step.rotation, magnetics.is_default_frame(st.field_frame)
+        # predictor: the film turned rigidly with the field about its centroid,
+        # plus the rigid turn and the centroid velocity of the last step, both
+        # turned with the field (exact for a film at rest in the turning frame)
+        # (the tilt only, the part normal to n: a turn about n is the film's own
+        # lag or snap, which a predictor must not extrapolate, or it picks the
+        # branch of a snap and feeds the Newton error of one step into the next)
+        w = Rn @ _tilt(st.angular_velocity, step.axis, dt, default)
+        Rp = rotation_update(Rn[None], w[None])[0]
+        u0 = (X0 - c0) @ Rp.T + c0 + (Rn @ st.velocity) * dt - X0
+        Qs = Rp[None] @ st.rotations
+        chord, extra = self._chord(st, dt)
+        if chord is not None:
+            chord = chord.turned(Rn)
+        out, runs = solve_step(problem, u0, Qs, globalize, st.field > 0, reporter, chord)
+        attempt = StepAttempt(dt, globalize, out is not None, problem.factorizations + extra,
+                              runs)
+        if out is None:
+            self._failed = True
+            return attempt, None
+        self._failed = False
+        state, balance = self._end_of_step(st, out, dt, step.phase, Rn, c0)
+        last = runs[-1].tangent if self.options.reuse_tangent else None
+        if last is not None and last.anchor is not None:
+            if self._factors is None or self._factors[0] is not last.anchor:
+                self._factors = (last.anchor, Tangent(last.lu, last.floor, last.dt,
+                                                      anchor=last.anchor))
+            state.chord = Chord(last.anchor, last.R)
+        return attempt, (state, balance)
+
+    def _problem(self, st, dt, D):
+        """The step of ``dt`` from the state (or anchor) ``st`` with the drag ``D`` of
+        its configuration: ``(StepProblem, the field's step, the start centroid)``."""
         m = self.model
         X0 = st.positions
-        D = self._drag(X0)
         field = magnetics.RotatingField(st.field, st.phase, st.direction, m.params.frequency,
                                         st.field_frame)
         step = field.step(dt)
@@ -190,27 +224,29 @@ class Stepper:
             spin = np.array([dphi / dt, 0.0, 0.0]) if default else (dphi / dt) * step.axis
             frame = (_cross(np.broadcast_to(spin, X0.shape), X0) + (X0 - X0 @ Rn.T) / dt, spin)
         problem = StepProblem(m, dt, step.vector, X0, st.rotations, D, frame, self.options,
-                              self.timings, self._buffers)
-        c0 = m.weights @ X0
-        # predictor: the film turned rigidly with the field about its centroid,
-        # plus the rigid turn and the centroid velocity of the last step, both
-        # turned with the field (exact for a film at rest in the turning frame)
-        # (the tilt only, the part normal to n: a turn about n is the film's own
-        # lag or snap, which a predictor must not extrapolate, or it picks the
-        # branch of a snap and feeds the Newton error of one step into the next)
-        w = Rn @ _tilt(st.angular_velocity, step.axis, dt, default)
-        Rp = rotation_update(Rn[None], w[None])[0]
-        u0 = (X0 - c0) @ Rp.T + c0 + (Rn @ st.velocity) * dt - X0
-        Qs = Rp[None] @ st.rotations
-        last = self._tangent
-        chord = last.turned(Rn) if last is not None and last.dt == dt else None
-        out, runs = solve_step(problem, u0, Qs, globalize, st.field > 0, reporter, chord)
-        attempt = StepAttempt(dt, globalize, out is not None, problem.factorizations, runs)
-        self._tangent = runs[-1].tangent if out is not None and \
-            self.options.reuse_tangent else None
-        if out is None:
-            return attempt, None
-        return attempt, self._end_of_step(st, out, dt, step.phase, Rn, c0)
+                              self.timings, self._buffers, start=st)
+        return problem, step, m.weights @ X0
+
+    def _chord(self, st, dt):
+        """The tangent the step of ``dt`` from ``st`` starts with (:class:`Tangent`,
+        turned to ``st``), None if none; and the factorizations made to form it
+        again (a state restored with an anchor whose factors are not at hand)."""
+        c = st.chord
+        if c is None or self._failed or not self.options.reuse_tangent or not c.fits(st, dt):
+            return None, 0
+        extra = 0
+        if self._factors is None or self._factors[0] is not c.anchor:
+            a = c.anchor
+            D = Drag(self.model, a.positions, self.timings, work=self._fluid_work,
+                     buffers=self._buffers)
+            problem = self._problem(a, a.dt, D)[0]
+            base = problem.chord_factors(a.u, a.Q)
+            extra = problem.factorizations
+            if base is None:
+                return None, extra
+            self._factors = (a, Tangent(base.lu, base.floor, base.dt, anchor=a))
+        base = self._factors[1]
+        return (base if c.turn is None else base.turned(c.turn)), extra
 
     def _end_of_step(self, st, out, dt, phase, Rn, c0):
         """The state at the end of a solved step, and its net force and torque

@@ -106,7 +106,6 @@ class Swimmer:
         self._last_attempt = StepAttempt(0.0, Globalize.NONE, False, 0)
         self._last_newton_iterations = 0
         self._equilibrium_residual = np.zeros(2)
-        self._in_run = False
 
     # ------------------------------------------------------------ the film
     @property
@@ -284,7 +283,6 @@ class Swimmer:
         check_state_values(state, n)
         self._state = state.copy()
         self._state.fingerprint = ""
-        self._stepper.forget()
 
     def mean_velocity(self, window=None):
         """Mean centroid velocity over the last ``window`` seconds, m/s (3,).
@@ -366,6 +364,7 @@ class Swimmer:
         threads that contend with other processes slow a small LU down many times
         over."""
         reporter = ProgressReporter(on_substep, self, self.params.newton_tol)
+        self._stepper.begin_step()
 
         def attempt(h, globalize):
             result = self._try_step(h, globalize, reporter)
@@ -443,15 +442,15 @@ class Swimmer:
 
         Notes
         -----
-        Within one call, a step's Newton may start from the factorized tangent of
-        the step before (``SolverOptions.reuse_tangent``); each call starts from the
-        state alone, so the same calls from a restored state, or through the FMU,
-        repeat a run bit for bit.
+        A step's Newton may start from the factorized tangent of the step before
+        (``SolverOptions.reuse_tangent``), also across calls while the step length
+        and the inputs stay the same. The state keeps where that tangent was formed
+        (:attr:`SwimmerState.chord`), so each call is a function of the state alone:
+        the same calls from a restored state, or through the FMU, repeat a run bit
+        for bit, however the run is cut into calls.
         """
         duration = check_duration(duration)
         self._set_inputs(field, direction, axis)
-        if not self._in_run:
-            self._stepper.forget()
         if duration == 0:
             return
         n = max(1, int(math.ceil(duration / self._dt_nominal * (1 - 1e-12))))
@@ -498,14 +497,9 @@ class Swimmer:
         self._set_inputs(field, direction, axis)
         rec = Recorder(self)
         rec.mark_rotation()
-        self._stepper.forget()      # one call: a function of the state, as advance()
-        self._in_run = True         # its steps' advance() calls continue the call
-        try:
-            for _ in range(int(cycles) * self.params.steps_per_period):
-                self.advance(self._dt_nominal, callback=callback, substep=substep)
-                rec.sample()
-        finally:
-            self._in_run = False
+        for _ in range(int(cycles) * self.params.steps_per_period):
+            self.advance(self._dt_nominal, callback=callback, substep=substep)
+            rec.sample()
         return rec.result()
 
 
