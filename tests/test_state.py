@@ -118,6 +118,75 @@ def test_insane_arrays_are_refused(advanced):
     assert sim.time == 0.0
 
 
+def _anchor_with(anchor, **change):
+    from swimmer_fmu.solver.state import TangentAnchor
+    kw = {k: getattr(anchor, k) for k in TangentAnchor._SCALARS + TangentAnchor._ARRAYS}
+    kw.update(change)
+    return TangentAnchor(**kw)
+
+
+def test_the_chord_is_immutable_serialized_and_checked(advanced):
+    """The state's chord (where the tangent its next step reuses was formed) is shared
+    by copies, cannot be changed in place, survives bytes and pickle exactly, and a
+    bad one is refused on restore, naming what is wrong."""
+    import pickle
+
+    from swimmer_fmu.solver.state import Chord
+    p, s0 = advanced
+    c = s0.chord
+    assert c is not None and s0.copy().chord is c
+    with pytest.raises(AttributeError):
+        c.turn = None
+    with pytest.raises(ValueError):
+        c.anchor.u[0, 0] = 1.0
+    assert SwimmerState.from_bytes(s0.to_bytes()).chord == c
+    assert pickle.loads(pickle.dumps(s0)).chord == c
+    sim = Swimmer(p)
+    n = sim.n_nodes
+    for chord, match in [
+        (Chord(_anchor_with(c.anchor, u=np.zeros((n + 1, 3)))), "chord.anchor.u"),
+        (Chord(_anchor_with(c.anchor, dt=-1.0)), "chord"),
+        (Chord(_anchor_with(c.anchor, Q=np.full((n, 3, 3), np.nan))), "chord.anchor.Q"),
+        (Chord(c.anchor, np.zeros((2, 2))), "chord.turn"),
+        ("a tangent", "state.chord must be a Chord"),
+    ]:
+        bad = dataclasses.replace(s0.copy(), chord=chord)
+        with pytest.raises(ValueError, match=match):
+            sim.set_state(bad)
+    assert sim.time == 0.0
+
+
+def test_a_serialized_state_without_its_whole_chord_is_refused(advanced):
+    """Bytes whose chord lost an entry are refused; bytes with no chord at all (as
+    written before the chord existed) give a state whose next step factorizes
+    afresh."""
+    import io
+    import json
+    _, s0 = advanced
+    blob = s0.to_bytes()
+    k = len(b"chiral-swimmer state 1\n")
+    n = int.from_bytes(blob[k:k + 8], "little")
+    head = json.loads(blob[k + 8:k + 8 + n])
+    with np.load(io.BytesIO(blob[k + 8 + n:])) as z:
+        arrays = {name: z[name] for name in z.files}
+
+    def pack(head, arrays):
+        h = json.dumps(head).encode()
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return blob[:k] + len(h).to_bytes(8, "little") + h + buf.getvalue()
+
+    broken = dict(arrays)
+    del broken["chord.u"]
+    with pytest.raises(ValueError, match="incomplete chord"):
+        SwimmerState.from_bytes(pack(head, broken))
+    old = pack({k: v for k, v in head.items() if not k.startswith("chord.")},
+               {k: v for k, v in arrays.items() if not k.startswith("chord.")})
+    s1 = SwimmerState.from_bytes(old)
+    assert s1.chord is None
+    np.testing.assert_array_equal(s1.positions, s0.positions)
+
+
 def test_mean_velocity_is_the_centroid_displacement_over_the_window():
     p = uni()
     sim = Swimmer(p)
