@@ -8,7 +8,7 @@ unidirectional Fn = 10, Mn = 10, L0/L = 0.1) the benchmark measures
    and 6 steps per period, the default 20x4 and the 41x9 film at 6: the
    periodic state is made once with this tree's code and saved; then, in a
    fresh process per measurement, a swimmer of the measured tree loads it,
-   advances a quarter period (warm-up, not timed: it includes numba's first
+   advances one nominal step (warm-up, not timed: it includes numba's first
    call) and times whole periods of ``advance(period)``; idle, then under the
    benchmark's own CPU load (one busy process per core);
 2. the wall time of the main job, ``python -m controllers.demo`` with an FMU
@@ -82,7 +82,9 @@ def child_period(design, nx, ny, steps, path):
     p = _params(design, nx, ny, steps)
     sim = Swimmer(p)
     _load_state(sim, path)
-    sim.advance(0.25 * p.period)                      # warm-up, numba's first call
+    # warm-up (numba's first call): one step of the nominal length, the length the
+    # periods are made of, as a host stepping the swimmer continuously makes them
+    sim.advance(sim.dt)
     periods = 3 if nx * ny <= 20 else 1
     x0 = sim.centroid[0]
     t0 = time.perf_counter()

@@ -65,6 +65,7 @@ __all__ = [
 #: The default field frame: columns (e1, e2, n) = (+y, +z, +x), today's field about +x.
 DEFAULT_FRAME = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 DEFAULT_FRAME.setflags(write=False)
+_DEFAULT_BYTES = DEFAULT_FRAME.tobytes()
 
 # below this |n_old x n_new| (and n_old . n_new < 0) an axis change is an exact reversal
 _REVERSAL_SINE = 1e-12
@@ -73,7 +74,12 @@ _REVERSAL_SINE = 1e-12
 def is_default_frame(frame):
     """True when ``frame`` is None or equal to :data:`DEFAULT_FRAME` (the field about +x,
     computed with the arithmetic of the x-axis formulas)."""
-    return frame is None or np.array_equal(frame, DEFAULT_FRAME)
+    if frame is None:
+        return True
+    if isinstance(frame, np.ndarray) and frame.dtype == np.float64 and \
+            frame.shape == (3, 3) and frame.tobytes() == _DEFAULT_BYTES:
+        return True                        # (the common case, without array_equal's cost)
+    return np.array_equal(frame, DEFAULT_FRAME)
 
 
 def field_vector(magnitude, phase, frame=None):

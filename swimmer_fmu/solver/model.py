@@ -17,6 +17,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -147,22 +148,62 @@ class FilmModel:
         return math.sqrt(float(np.sum((r[self.tdof] * self.params.length) ** 2)
                                + np.sum(r[self.rdof] ** 2))) / self.moment_scale
 
+    @cached_property
+    def _node_sets(self):
+        """Node indices of the mesh tags the outputs read (``edge_y_min``,
+        ``edge_y_max``, ``end_x_min``, ``end_x_max``), and the stations of the first."""
+        tags = self.mesh.node_tags
+        sets = {k: np.flatnonzero(tags[k])
+                for k in ("edge_y_min", "edge_y_max", "end_x_min", "end_x_max")}
+        sets["stations"] = self.mesh.nodes[sets["edge_y_min"], 0]
+        return sets
+
+    @cached_property
+    def _parts(self):
+        """The magnetic triangles and reference moments of each magnetic part."""
+        return {int(k): (np.ascontiguousarray(self.mag_tri[self.mag_part == k]),
+                         np.ascontiguousarray(self.mag_m[self.mag_part == k]))
+                for k in np.unique(self.mag_part)}
+
     def twist_profile(self, X, frame=None):
         """``(x, theta)`` of the film at positions ``X`` (:meth:`Swimmer.twist_profile`):
         the reference stations (nx + 1,) and the twist between the long edges,
         angles in the (e1, e2) plane of the field ``frame`` (default: the y-z plane)."""
-        tags = self.mesh.node_tags
-        d = X[tags["edge_y_max"]] - X[tags["edge_y_min"]]
-        psi = np.unwrap(_plane_angle(d, frame))
-        return self.mesh.nodes[tags["edge_y_min"], 0].copy(), psi - psi[-1]
+        return self._node_sets["stations"].copy(), self.twist(X, frame)
+
+    def twist(self, X, frame=None):
+        """The twist ``theta`` (nx + 1,) of :meth:`twist_profile` alone."""
+        s = self._node_sets
+        psi = _unwrap(_plane_angle(X[s["edge_y_max"]] - X[s["edge_y_min"]], frame))
+        return psi - psi[-1]
+
+    def heading(self, X):
+        """Unit vector (3,) from the mean position of the nodes of the x = 0 end of
+        the film at positions ``X`` to that of the x = L end."""
+        s = self._node_sets
+        a, b = s["end_x_max"], s["end_x_min"]
+        # (sum / count and sqrt of the dot: np.mean's and np.linalg.norm's arithmetic)
+        d = X[a].sum(axis=0) / a.size - X[b].sum(axis=0) / b.size
+        return d / math.sqrt(d.dot(d))
 
     def magnetization_angle(self, X, part=0, frame=None):
         """Angle (rad) in the (e1, e2) plane of the field ``frame`` (default: the
         y-z plane, from +y) of the net moment of magnetic part ``part`` of the film
         at positions ``X``."""
-        sel = self.mag_part == part
-        mom = magnetics.element_moments(X, self.mag_tri[sel], self.mag_m[sel]).sum(axis=0)
+        tri, m = self._parts.get(part, (np.zeros((0, 3), np.int64), np.zeros((0, 3))))
+        mom = magnetics.element_moments(X, tri, m).sum(axis=0)
         return float(_plane_angle(mom, frame))
+
+
+def _unwrap(p):
+    """``np.unwrap(p)`` of a 1-D float array, with its arithmetic; without a jump of
+    pi or more (the usual case) only the additions of zero are made."""
+    dd = p[1:] - p[:-1]
+    if not np.all(np.abs(dd) < np.pi):      # (a NaN too)
+        return np.unwrap(p)
+    up = p.copy()
+    up[1:] += 0.0          # numpy adds the zero correction: -0.0 becomes +0.0
+    return up
 
 
 def _plane_angle(v, frame):

@@ -239,10 +239,7 @@ class Swimmer:
     def heading(self):
         """Unit vector (3,) from the mean position of the nodes of the x = 0 end of
         the film to that of the x = L end (mesh tags ``end_x_min``, ``end_x_max``)."""
-        tags = self.model.mesh.node_tags
-        X = self._state.positions
-        d = X[tags["end_x_max"]].mean(axis=0) - X[tags["end_x_min"]].mean(axis=0)
-        return d / np.linalg.norm(d)
+        return self.model.heading(self._state.positions)
 
     @property
     def dt(self):
@@ -320,7 +317,8 @@ class Swimmer:
 
     def theta_max(self):
         """Maximum absolute twist, rad."""
-        return float(np.max(np.abs(self.twist_profile()[1])))
+        return float(np.max(np.abs(self.model.twist(self._state.positions,
+                                                    self._state.field_frame))))
 
     def magnetization_angle(self, part=0):
         """Angle of the net moment of magnetic part ``part`` in the (e1, e2) plane of
