@@ -21,7 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .. import magnetics
+from .. import _jit, magnetics
 from ..mesh import Mesh, film_mesh
 from ..params import SwimmerParameters
 from ..shell import ShellModel
@@ -171,6 +171,15 @@ class FilmModel:
         angles in the (e1, e2) plane of the field ``frame`` (default: the y-z plane)."""
         return self._node_sets["stations"].copy(), self.twist(X, frame)
 
+    def twist_max(self, X, frame=None):
+        """``max |theta|`` of :meth:`twist` (rad)."""
+        if _jit.enabled():
+            s = self._node_sets
+            F, default = _frame_args(frame)
+            return float(_output_kernels().twist_max(_c(X), s["edge_y_max"],
+                                                     s["edge_y_min"], F, default))
+        return float(np.max(np.abs(self.twist(X, frame))))
+
     def twist(self, X, frame=None):
         """The twist ``theta`` (nx + 1,) of :meth:`twist_profile` alone."""
         s = self._node_sets
@@ -182,6 +191,10 @@ class FilmModel:
         the film at positions ``X`` to that of the x = L end."""
         s = self._node_sets
         a, b = s["end_x_max"], s["end_x_min"]
+        if _jit.enabled():
+            out = np.empty(3)
+            _output_kernels().heading(_c(X), a, b, out)
+            return out
         # (sum / count and sqrt of the dot: np.mean's and np.linalg.norm's arithmetic)
         d = X[a].sum(axis=0) / a.size - X[b].sum(axis=0) / b.size
         return d / math.sqrt(d.dot(d))
@@ -191,8 +204,29 @@ class FilmModel:
         y-z plane, from +y) of the net moment of magnetic part ``part`` of the film
         at positions ``X``."""
         tri, m = self._parts.get(part, (np.zeros((0, 3), np.int64), np.zeros((0, 3))))
+        if _jit.enabled():
+            F, default = _frame_args(frame)
+            return float(_output_kernels().moment_angle(_c(X), tri, m, F, default))
         mom = magnetics.element_moments(X, tri, m).sum(axis=0)
         return float(_plane_angle(mom, frame))
+
+
+def _output_kernels():
+    """The compiled kernels of the outputs (imports numba on first use)."""
+    from . import _output_kernels as k
+    return k
+
+
+def _c(X):
+    """``X`` as a C-contiguous float64 array (the kernels' layout)."""
+    return np.ascontiguousarray(X, dtype=np.float64)
+
+
+def _frame_args(frame):
+    """The field frame as the kernels take it: ``(F (3, 3), is the default)``."""
+    if magnetics.is_default_frame(frame):
+        return magnetics.DEFAULT_FRAME, True
+    return _c(frame), False
 
 
 def _unwrap(p):

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field as dc_field, fields
 
 import numpy as np
 
+from .. import _jit
 from ..magnetics import DEFAULT_FRAME, is_default_frame
 
 __all__ = ["Chord", "SwimmerState", "SwimmerConvergenceError", "TangentAnchor",
@@ -386,6 +387,12 @@ def track_velocity(track, window):
     (``[t, cx, cy, cz]`` rows), cut to the time it covers; zero over no time. The
     centroid is interpolated linearly between the rows."""
     tr = track
+    if _jit.enabled() and tr.dtype == np.float64 and tr.ndim == 2 and tr.shape[1] == 4 \
+            and tr.shape[0] >= 1:
+        from . import _output_kernels
+        out = np.empty(3)
+        _output_kernels.track_velocity(np.ascontiguousarray(tr), float(window), out)
+        return out
     t1 = tr[-1, 0]
     t0 = max(t1 - window, tr[0, 0])
     if t1 - t0 <= 0:

@@ -317,8 +317,7 @@ class Swimmer:
 
     def theta_max(self):
         """Maximum absolute twist, rad."""
-        return float(np.max(np.abs(self.model.twist(self._state.positions,
-                                                    self._state.field_frame))))
+        return self.model.twist_max(self._state.positions, self._state.field_frame)
 
     def magnetization_angle(self, part=0):
         """Angle of the net moment of magnetic part ``part`` in the (e1, e2) plane of
