@@ -311,7 +311,7 @@ class ChiralSwimmer(Fmi2Slave):
         try:
             field = _input_field(self._in["field"])
             d = _input_direction(self._in["direction"])
-            axis = _input_axis(self._axis_input())
+            axis = self._unit_axis()
         except ValueError as exc:
             lag = (f"; the instance stays at t = {start!r} s, the next step with valid "
                    "inputs integrates up to it" if ahead else "")
@@ -347,6 +347,19 @@ class ChiralSwimmer(Fmi2Slave):
     def _axis_input(self):
         """The axis inputs as the host set them, (x, y, z)."""
         return tuple(self._in[n] for n in AXIS)
+
+    # the last axis inputs and their unit vector (a host sets the same ones every step)
+    _axis_seen = (None, None)
+
+    def _unit_axis(self):
+        """The axis inputs normalized (:func:`_input_axis`; ``ValueError`` naming them),
+        the last result again while the inputs are unchanged."""
+        raw = self._axis_input()
+        seen, unit = self._axis_seen
+        if raw != seen or any(type(a) is not type(b) for a, b in zip(raw, seen)):
+            unit = _input_axis(raw)
+            self._axis_seen = (raw, unit)
+        return unit.copy()
 
     # ------------------------------------------------------------------ outputs
     def _update_outputs(self):
