@@ -18,3 +18,19 @@ def fmu(tmp_path_factory):
     assert r.returncode == 0, r.stderr
     assert f"built {out}" in r.stdout
     return out
+
+
+@pytest.fixture
+def forms(monkeypatch):
+    """``forms(f)``: ``(f() with the compiled kernels, f() with the array forms)``,
+    switched by ``SWIMMER_FMU_COMPILED`` (unset, then ``0``); it is unset afterwards."""
+    from swimmer_fmu import _jit
+
+    def both(f):
+        monkeypatch.delenv(_jit.ENV, raising=False)
+        got = f()
+        monkeypatch.setenv(_jit.ENV, "0")
+        want = f()
+        monkeypatch.delenv(_jit.ENV)
+        return got, want
+    return both

@@ -23,13 +23,6 @@ def _default_switch(monkeypatch):
     monkeypatch.delenv(_jit.ENV, raising=False)
 
 
-def both(monkeypatch, f):
-    got = f()
-    monkeypatch.setenv(_jit.ENV, "0")
-    want = f()
-    monkeypatch.delenv(_jit.ENV)
-    return got, want
-
 
 def _frames(rng):
     q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
@@ -58,26 +51,26 @@ def _configurations(model, rng):
 @pytest.mark.parametrize("design, nx, ny", [("bidirectional", 10, 2),
                                              ("unidirectional", 20, 4),
                                              ("bidirectional", 7, 3)])
-def test_geometric_outputs_equal_the_array_forms(design, nx, ny, monkeypatch):
+def test_geometric_outputs_equal_the_array_forms(design, nx, ny, forms):
     model = Swimmer(SwimmerParameters(design=design, nx=nx, ny=ny)).model
     rng = np.random.default_rng(nx * ny)
     unwrapped = 0
     for X in _configurations(model, rng):
         for F in _frames(rng):
-            got, want = both(monkeypatch, lambda: model.twist_max(X, F))
+            got, want = forms(lambda: model.twist_max(X, F))
             assert abs(got - want) <= 1e-13 * max(1.0, want)
             if want > np.pi:
                 unwrapped += 1
-            got, want = both(monkeypatch, lambda: model.heading(X))
+            got, want = forms(lambda: model.heading(X))
             assert np.max(np.abs(got - want)) <= 1e-13
             for part in range(len(model.params.magnetic_intervals)):
-                got, want = both(monkeypatch, lambda: model.magnetization_angle(X, part, F))
+                got, want = forms(lambda: model.magnetization_angle(X, part, F))
                 assert abs(got - want) <= 1e-13
     assert unwrapped > 0          # the twisted films needed the unwrap corrections
 
 
 @needs_numba
-def test_track_velocity_equals_the_array_form(monkeypatch):
+def test_track_velocity_equals_the_array_form(forms):
     """Windows inside, at and beyond the track, rows at equal times, a single row."""
     rng = np.random.default_rng(7)
     t = np.cumsum(rng.uniform(1e-4, 1e-3, 40))
@@ -88,13 +81,13 @@ def test_track_velocity_equals_the_array_form(monkeypatch):
         span = tr[-1, 0] - tr[0, 0]
         for window in (1e-5, 0.3 * span, tr[-1, 0] - tr[9, 0] if len(tr) > 9 else 1.0,
                        span, 2.0 * span + 1.0):
-            got, want = both(monkeypatch, lambda: track_velocity(tr, window))
+            got, want = forms(lambda: track_velocity(tr, window))
             scale = max(float(np.max(np.abs(want))), 1e-300)
             assert np.max(np.abs(got - want)) <= 1e-13 * scale, (len(tr), window)
 
 
 @needs_numba
-def test_swimmer_outputs_equal_the_array_forms_along_a_run(monkeypatch):
+def test_swimmer_outputs_equal_the_array_forms_along_a_run(forms):
     """The outputs the FMU reports, along a run with a reversal and a tilted axis."""
     p = SwimmerParameters(design="bidirectional", nx=10, ny=2)
     sim = Swimmer(p)
@@ -102,8 +95,8 @@ def test_swimmer_outputs_equal_the_array_forms_along_a_run(monkeypatch):
     for kw in ({"direction": 1}, {"direction": -1}, {"axis": (1.0, 0.3, 0.1)}):
         sim.advance(0.7 * p.period, **kw)
         for name in ("theta_max", "phase_lag", "mean_velocity"):
-            got, want = both(monkeypatch, getattr(sim, name))
+            got, want = forms(getattr(sim, name))
             scale = max(float(np.max(np.abs(want))), 1.0 if name != "mean_velocity" else 0)
             assert np.max(np.abs(np.subtract(got, want))) <= 1e-13 * scale, name
-        got, want = both(monkeypatch, lambda: sim.heading)
+        got, want = forms(lambda: sim.heading)
         assert np.max(np.abs(got - want)) <= 1e-13

@@ -30,13 +30,6 @@ def relative(a, b):
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
-def both(monkeypatch, f):
-    got = f()
-    monkeypatch.setenv(_jit.ENV, "0")
-    want = f()
-    monkeypatch.delenv(_jit.ENV)
-    return got, want
-
 
 def random_rotations(rng, n):
     q, _ = np.linalg.qr(rng.standard_normal((n, 3, 3)))
@@ -45,26 +38,26 @@ def random_rotations(rng, n):
 
 @needs_numba
 @pytest.mark.parametrize("scale", [1e-9, 3e-3, 0.5, 3.0, 40.0])
-def test_rotation_update_equals_the_array_form(scale, monkeypatch):
+def test_rotation_update_equals_the_array_form(scale, forms):
     """Angles on both sides of the series switch (1e-2 rad) and beyond pi."""
     rng = np.random.default_rng(3)
     R = random_rotations(rng, 40)
     phi = scale * rng.standard_normal((40, 3))
-    got, want = both(monkeypatch, lambda: rotation_update(R, phi))
+    got, want = forms(lambda: rotation_update(R, phi))
     assert got.shape == want.shape == (40, 3, 3)
     assert relative(got, want) < 1e-13
     assert np.allclose(got @ np.swapaxes(got, 1, 2), np.eye(3), atol=1e-13)
 
 
 @needs_numba
-def test_rotation_update_at_the_series_switch(monkeypatch):
+def test_rotation_update_at_the_series_switch(forms):
     """Angles just below and above 1e-2 rad (the switch to the series)."""
     rng = np.random.default_rng(4)
     R = random_rotations(rng, 6)
     axis = rng.standard_normal((6, 3))
     axis /= np.linalg.norm(axis, axis=1)[:, None]
     phi = axis * np.array([0.0, 1e-2 * (1 - 1e-12), 1e-2, 1e-2 * (1 + 1e-12), 1e-8, 0.2])[:, None]
-    got, want = both(monkeypatch, lambda: rotation_update(R, phi))
+    got, want = forms(lambda: rotation_update(R, phi))
     assert relative(got, want) < 1e-13
 
 
@@ -83,7 +76,7 @@ def step_problem(spin):
 
 @needs_numba
 @pytest.mark.parametrize("turn", [0.0, 1e-13, 1e-6, 5e-3, 2e-2])
-def test_translate_equals_the_array_form(turn, monkeypatch):
+def test_translate_equals_the_array_form(turn, forms):
     """Increments whose rigid part turns the film by 0 (additive), below 1e-12 rad
     (additive), within the exact range and above 1e-2 rad (additive again), plus
     a deformation."""
@@ -94,22 +87,22 @@ def test_translate_equals_the_array_form(turn, monkeypatch):
     r = X + u - prob.model.weights @ (X + u)
     w = turn * np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     d = np.cross(w, r) + 1e-7 * L * rng.standard_normal(X.shape) + 1e-5 * L
-    got, want = both(monkeypatch, lambda: prob.translate(u, d))
+    got, want = forms(lambda: prob.translate(u, d))
     assert got.shape == want.shape == X.shape
     assert relative(got, want) < 1e-13
 
 
 @needs_numba
 @pytest.mark.parametrize("spin", [None, [300.0, 0.0, 0.0], [100.0, -40.0, 250.0]])
-def test_drag_velocity_equals_the_array_form(spin, monkeypatch):
+def test_drag_velocity_equals_the_array_form(spin, forms):
     prob, L = step_problem(spin)
     u = 1e-3 * L * np.random.default_rng(2).standard_normal(prob.X0.shape)
-    got, want = both(monkeypatch, lambda: prob.drag_velocity(u))
+    got, want = forms(lambda: prob.drag_velocity(u))
     assert relative(got, want) < 1e-13
 
 
 @needs_numba
-def test_a_step_with_the_compiled_updates_equals_the_array_forms(monkeypatch):
+def test_a_step_with_the_compiled_updates_equals_the_array_forms(forms):
     """Two periods from rest at 16 steps per period: the whole path of Newton's
     updates, compiled against array forms (all kernels switch together)."""
     p = SwimmerParameters(nx=10, ny=2, steps_per_period=16)
@@ -119,5 +112,5 @@ def test_a_step_with_the_compiled_updates_equals_the_array_forms(monkeypatch):
         sim.advance(2 * p.period, field=0.02, direction=1)
         return sim.get_state().positions
 
-    got, want = both(monkeypatch, run)
+    got, want = forms(run)
     assert np.max(np.abs(got - want)) < 1e-9 * p.length
