@@ -9,8 +9,9 @@ unidirectional: Fn = 10, Mn = 10, L0/L = 0.1) and each mesh (default 20x4 and
    saves that state;
 2. in a fresh process per measurement, loads the state into a swimmer built
    from the package's own defaults (its own ``steps_per_period`` and
-   integrator), advances a quarter period (warm-up, not timed) and times one
-   field period, ``advance(period)``;
+   integrator), advances one nominal step (warm-up, not timed: numba's first
+   call; the length the period is made of, so the period continues it as a host
+   stepping the swimmer would) and times one field period, ``advance(period)``;
 3. does so for this tree and, with ``--baseline REV``, for revision REV checked
    out into a temporary ``git worktree``, alternating the two in the same
    process order (ABBA over the repetitions), first on the idle machine and
@@ -102,7 +103,7 @@ def child_time(design, nx, ny, path):
         weights = sim.model.weights if hasattr(sim, "model") else sim._weights
         st.track = np.array([[st.time, *(weights @ st.positions)]])
     sim.set_state(st)
-    sim.advance(0.25 * p.period)                      # warm-up, not timed
+    sim.advance(sim.dt)                               # warm-up, not timed
     x0 = sim.centroid[0]
     t0 = time.perf_counter()
     sim.advance(p.period)
