@@ -1,9 +1,9 @@
 """The compiled (numba) Newton updates against their array forms.
 
 ``shell.rotation_update`` (the multiplicative update of the nodal rotations), and
-``StepProblem.translate`` and ``StepProblem.drag_velocity`` (the translation update
-with the increment's rigid rotation applied exactly, and the velocities the drag
-acts on) use compiled loops when numba is installed and ``SWIMMER_FMU_COMPILED`` is
+``StepProblem.translate``, ``StepProblem.drag_velocity`` and ``StepProblem.turn`` (the
+translation update with the increment's rigid rotation applied exactly, the
+velocities the drag acts on, and the largest turn of an increment) use compiled loops when numba is installed and ``SWIMMER_FMU_COMPILED`` is
 not ``0``, else numpy expressions. Same formulas: measured on the cases below, they
 agree within 4e-16 of the largest entry (the 3 x 3 solve of the rigid fit is
 Gaussian elimination in the loop, LAPACK's in the array form); the bound asserted
@@ -99,6 +99,21 @@ def test_drag_velocity_equals_the_array_form(spin, forms):
     u = 1e-3 * L * np.random.default_rng(2).standard_normal(prob.X0.shape)
     got, want = forms(lambda: prob.drag_velocity(u))
     assert relative(got, want) < 1e-13
+
+
+@needs_numba
+@pytest.mark.parametrize("rot, tra", [(1e-6, 1e-9), (0.3, 1e-9), (1e-9, 1e-2), (0.0, 0.0)])
+def test_turn_equals_the_array_form(rot, tra, forms):
+    """The largest turn of an increment, set by its rotations or by its edges."""
+    prob, L = step_problem(None)
+    rng = np.random.default_rng(11)
+    n = prob.model.n_nodes
+    delta = np.zeros((n, 6))
+    delta[:, :3] = tra * L * rng.standard_normal((n, 3)) + 3e-3 * L   # plus a translation
+    delta[:, 3:] = rot * rng.standard_normal((n, 3))
+    got, want = forms(lambda: prob.turn(prob.X0, delta.ravel()))
+    assert abs(got - want) <= 1e-13 * max(want, 1e-300)
+    assert (got > 0) == (rot + tra > 0)
 
 
 @needs_numba

@@ -5,7 +5,8 @@ numba. Each kernel computes what its array form computes, with the same formulas
 :func:`translate` the translation update of
 :meth:`swimmer_fmu.solver.problem.StepProblem.translate` (the increment's rigid
 rotation applied exactly), :func:`drag_velocity` the velocities the drag acts
-on. On the demo's film (33 nodes) the array forms spend their time on numpy
+on, :func:`turn` the largest turn of an increment (the fail-fast test of a
+try). On the demo's film (33 nodes) the array forms spend their time on numpy
 calls over arrays of 33 x 3 values; these loops do the same arithmetic in a
 few microseconds. The two forms agree to round-off (``tests/test_solver_compiled.py``).
 """
@@ -18,7 +19,7 @@ import numpy as np
 
 from .._jit import njit as _jit
 
-__all__ = ["drag_velocity", "translate"]
+__all__ = ["drag_velocity", "residual", "translate", "turn"]
 
 
 @_jit
@@ -136,3 +137,26 @@ def residual(f_int, drag, f_mag, length, moment_scale):
     if not math.isfinite(s):
         return -1.0
     return math.sqrt(s) / moment_scale
+
+
+@_jit
+def turn(X, delta, edges):
+    """Largest turn of the increment ``delta`` (6N,): the largest rotation entry, or
+    the change of an edge vector over its length, as ``StepProblem.turn``."""
+    n = X.shape[0]
+    big = 0.0
+    for k in range(n):
+        for c in range(3):
+            a = abs(delta[6 * k + 3 + c])
+            if a > big or a != a:
+                big = a
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        dx = delta[6 * j] - delta[6 * i]
+        dy = delta[6 * j + 1] - delta[6 * i + 1]
+        dz = delta[6 * j + 2] - delta[6 * i + 2]
+        ex, ey, ez = X[j, 0] - X[i, 0], X[j, 1] - X[i, 1], X[j, 2] - X[i, 2]
+        t = np.sqrt(dx * dx + dy * dy + dz * dz) / np.sqrt(ex * ex + ey * ey + ez * ez)
+        if t > big or t != t:
+            big = t
+    return big

@@ -402,6 +402,10 @@ class StepProblem:
         mesh edge of the configuration ``X`` (edge: change of the edge vector
         over its length; rigid translations do not count)."""
         m = self.model
+        if _jit.enabled():
+            return float(_kernels().turn(np.ascontiguousarray(X, dtype=float),
+                                         np.ascontiguousarray(delta, dtype=float),
+                                         m.edges))
         d = delta[m.tdof].reshape(-1, 3)
         i, j = m.edges[:, 0], m.edges[:, 1]
         edge = np.linalg.norm(d[j] - d[i], axis=1) / np.linalg.norm(X[j] - X[i], axis=1)
