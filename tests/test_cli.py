@@ -694,3 +694,35 @@ def test_simulate_real_solver_failure_keeps_partial_csv(tmp_path, capsys, monkey
     header, data = read_csv(out)
     assert header == CSV_HEADER and data.shape == (1 + 3, 12)   # t = 0 and 3 steps
     assert np.all(np.diff(data[:, 0]) > 0)
+
+
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_an_interruption_wrapped_by_compiled_code_is_still_an_interruption(monkeypatch,
+                                                                          wrapped):
+    """The KeyboardInterrupt a signal raises can land inside a callback from compiled
+    code, which hands it back as a SystemError caused by it (numba's unpickling of a
+    kernel's constants): ``simulate`` still reports the interruption and its exit
+    code, not a solver error. Without a signal a SystemError stays a solver error."""
+    from swimmer_fmu import Swimmer, SwimmerParameters
+    from swimmer_fmu.cli import simulate
+    from swimmer_fmu.cli.interrupt import Interruption
+    from swimmer_fmu.protocol import Protocol
+
+    def run_protocol(sim, protocol, **kw):
+        if wrapped:
+            stop.signum = signal.SIGINT
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as exc:
+                raise SystemError("returned a result with an exception set") from exc
+        raise SystemError("a bug")
+
+    monkeypatch.setattr(simulate, "run_protocol", run_protocol)
+    stop = Interruption()
+    sim = Swimmer(SwimmerParameters(nx=6, ny=1, steps_per_period=8))
+    run = simulate._run(sim, Protocol(twist_periods=0.0, cycles=1, direction=1), False, stop)
+    if wrapped:
+        assert run.status == 130 and run.error == "interrupted by Ctrl-C (SIGINT)"
+        assert run.crash is None
+    else:
+        assert run.status == 1 and "unexpected solver error SystemError" in run.error

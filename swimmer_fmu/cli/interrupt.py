@@ -35,6 +35,13 @@ class Interruption:
     def name(self):
         return _NAMES.get(self.signum, "Ctrl-C (SIGINT)")
 
+    def explains(self, exc):
+        """Whether the exception ``exc`` is the interruption: a KeyboardInterrupt, or
+        any exception once a signal has arrived. The KeyboardInterrupt the handler
+        raises can come back wrapped by the code it landed in: inside a callback from
+        compiled code numba turns it into a ``SystemError`` whose cause it is."""
+        return isinstance(exc, KeyboardInterrupt) or self.signum is not None
+
 
 @contextlib.contextmanager
 def stop_on_signals():

@@ -180,11 +180,13 @@ def _run(sim, protocol, show_progress, stop):
                          on_substep=on_substep)
         except solver.SwimmerConvergenceError as exc:
             run.error, run.status = exc, 1
-        except KeyboardInterrupt:
-            run.error, run.status = f"interrupted by {stop.name}", stop.exit_code
-        except Exception as exc:  # a solver bug must not lose the run either
-            run.error, run.status = f"unexpected solver error {type(exc).__name__}: {exc}", 1
-            run.crash = traceback.format_exc()
+        except (KeyboardInterrupt, Exception) as exc:
+            if stop.explains(exc):
+                run.error, run.status = f"interrupted by {stop.name}", stop.exit_code
+            else:  # a solver bug must not lose the run either
+                run.error, run.status = (f"unexpected solver error {type(exc).__name__}: "
+                                         f"{exc}", 1)
+                run.crash = traceback.format_exc()
     progress.close()
     run.wall = time.perf_counter() - t_wall
     return run
