@@ -228,17 +228,8 @@ class SwimmerState:
                 continue
             if isinstance(v, np.ndarray):
                 arrays[f.name] = np.ascontiguousarray(v)
-            elif isinstance(v, (float, np.floating)):
-                scalars[f.name] = ["f", float(v).hex()]   # exact, inf/nan included
-            elif isinstance(v, (bool, np.bool_)):
-                scalars[f.name] = ["b", bool(v)]
-            elif isinstance(v, (int, np.integer)):
-                scalars[f.name] = ["i", int(v)]
-            elif v is None or isinstance(v, str):
-                scalars[f.name] = ["s", v]
             else:
-                raise TypeError(f"cannot serialize state field {f.name} of type "
-                                f"{type(v).__name__}")
+                scalars[f.name] = _encode_scalar(f.name, v)
         head = json.dumps(scalars).encode()
         buf = io.BytesIO()
         np.savez(buf, **arrays)
@@ -263,8 +254,7 @@ class SwimmerState:
             if f.name in arrays:
                 values[f.name] = arrays[f.name]
             elif f.name in scalars:
-                kind, v = scalars[f.name]
-                values[f.name] = float.fromhex(v) if kind == "f" else v
+                values[f.name] = _decode_scalar(scalars[f.name])
         unknown = set(scalars) | set(arrays)
         unknown -= {f.name for f in fields(cls) if f.name != "chord"}
         if unknown:
@@ -276,15 +266,32 @@ class SwimmerState:
 
 
 
+def _encode_scalar(name, v):
+    """A scalar as an exact JSON entry ``[kind, value]`` (floats as hex: inf/nan too)."""
+    if isinstance(v, (float, np.floating)):
+        return ["f", float(v).hex()]
+    if isinstance(v, (bool, np.bool_)):
+        return ["b", bool(v)]
+    if isinstance(v, (int, np.integer)):
+        return ["i", int(v)]
+    if v is None or isinstance(v, str):
+        return ["s", v]
+    raise TypeError(f"cannot serialize state field {name} of type {type(v).__name__}")
+
+
+def _decode_scalar(entry):
+    """The value of an entry of :func:`_encode_scalar`."""
+    kind, v = entry
+    return float.fromhex(v) if kind == "f" else v
+
+
 _CHORD = "chord."   # prefix of the chord's entries in a serialized state
 
 
 def _chord_to_dicts(chord, scalars, arrays):
     a = chord.anchor
-    scalars[_CHORD + "dt"] = ["f", a.dt.hex()]
-    scalars[_CHORD + "phase"] = ["f", a.phase.hex()]
-    scalars[_CHORD + "field"] = ["f", a.field.hex()]
-    scalars[_CHORD + "direction"] = ["i", a.direction]
+    for name in TangentAnchor._SCALARS:
+        scalars[_CHORD + name] = _encode_scalar(_CHORD + name, getattr(a, name))
     for name in TangentAnchor._ARRAYS:
         if name == "field_frame" and is_default_frame(a.field_frame):
             continue                          # as the state's own frame
@@ -313,8 +320,7 @@ def _chord_from_dicts(scalars, arrays):
         if kind != kinds[k]:
             raise ValueError(f"serialized swimmer state: chord.{k} has the wrong type")
     try:
-        anchor = TangentAnchor(float.fromhex(s["dt"][1]), float.fromhex(s["phase"][1]),
-                               float.fromhex(s["field"][1]), int(s["direction"][1]), **a)
+        anchor = TangentAnchor(**{k: _decode_scalar(v) for k, v in s.items()}, **a)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"serialized swimmer state: bad chord ({exc})") from None
     return Chord(anchor, turn)
