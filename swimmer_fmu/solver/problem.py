@@ -69,23 +69,21 @@ class Tangent:
     lu : LU factors (scipy) of the equilibrated tangent
     floor : float
         Round-off floor of the residual where it was factorized.
-    dt : float
-        Step length it belongs to (its drag term is ``D / dt``), s.
     R : (3, 3) float or None
         Turn from where it was factorized to where it is used (None: none).
     anchor : TangentAnchor or None
-        Where it was factorized (:meth:`StepProblem.anchor`), for the state to keep.
+        Where it was factorized (:meth:`StepProblem.anchor`: also the step length
+        its drag term ``D / dt`` belongs to), for the state to keep.
     """
 
-    __slots__ = ("lu", "floor", "dt", "R", "anchor")
+    __slots__ = ("lu", "floor", "R", "anchor")
 
-    def __init__(self, lu, floor, dt, R=None, anchor=None):
-        self.lu, self.floor, self.dt, self.R, self.anchor = lu, floor, dt, R, anchor
+    def __init__(self, lu, floor, R=None, anchor=None):
+        self.lu, self.floor, self.R, self.anchor = lu, floor, R, anchor
 
     def turned(self, R):
         """The same factors used for the film turned further by ``R`` (3, 3)."""
-        return Tangent(self.lu, self.floor, self.dt, R if self.R is None else R @ self.R,
-                       self.anchor)
+        return Tangent(self.lu, self.floor, R if self.R is None else R @ self.R, self.anchor)
 
     def solve(self, r, sc):
         """Newton increment ``-K^-1 r`` (6N,), ``sc`` the unit equilibration."""
@@ -336,7 +334,7 @@ class StepProblem:
         if fac is None:
             return None
         lu, floor = fac
-        return Tangent(lu, floor, self.dt, anchor=self.anchor(u, Q))
+        return Tangent(lu, floor, anchor=self.anchor(u, Q))
 
     def factor_tangent(self, X, Q, extra=0.0, vel=None):
         """LU factors of the coupled tangent at (X, Q), units equilibrated: those of

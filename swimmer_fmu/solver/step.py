@@ -203,7 +203,7 @@ class Stepper:
         last = runs[-1].tangent if self.options.reuse_tangent else None
         if last is not None and last.anchor is not None:
             if self._factors is None or self._factors[0] is not last.anchor:
-                self._factors = (last.anchor, Tangent(last.lu, last.floor, last.dt,
+                self._factors = (last.anchor, Tangent(last.lu, last.floor,
                                                       anchor=last.anchor))
             state.chord = Chord(last.anchor, last.R)
         return attempt, (state, balance)
@@ -244,7 +244,7 @@ class Stepper:
             extra = problem.factorizations
             if base is None:
                 return None, extra
-            self._factors = (a, Tangent(base.lu, base.floor, base.dt, anchor=a))
+            self._factors = (a, Tangent(base.lu, base.floor, anchor=a))
         base = self._factors[1]
         return (base if c.turn is None else base.turned(c.turn)), extra
 
