@@ -223,10 +223,14 @@ def _c(X):
 
 
 def _frame_args(frame):
-    """The field frame as the kernels take it: ``(F (3, 3), is the default)``."""
+    """The field frame as the kernels take it: ``(F (3, 3), is the default)``. Always
+    read-only, as the default frame is: numba types an array by its mutability too,
+    and a writable frame would load (or compile) a second copy of each kernel."""
     if magnetics.is_default_frame(frame):
         return magnetics.DEFAULT_FRAME, True
-    return _c(frame), False
+    F = _c(frame).view()
+    F.flags.writeable = False
+    return F, False
 
 
 def _unwrap(p):
