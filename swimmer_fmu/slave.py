@@ -259,12 +259,28 @@ class ChiralSwimmer(Fmi2Slave):
         except MemoryError as exc:
             return f"parameters refused: the mesh does not fit in memory ({exc})"
         self._params = params
+        self._prepare()
         self._update_outputs()
         self.log(f"ChiralSwimmer {__version__}: {params.design}, Fn = "
                  f"{params.fluid_number:.4g}, Mn = {params.magnetic_number:.4g} at the start "
                  f"field, mesh {params.nx} x {params.ny} {params.mesh_grading}, "
                  f"{params.steps_per_period} steps per period", Fmi2Status.ok, "logAll")
         return ""
+
+    def _prepare(self):
+        """Load the solver's compiled kernels here, in initialization, so that the first
+        doStep of a real-time host meets the time of the others (Swimmer.prepare)."""
+        import time
+        t0 = time.perf_counter()
+        try:
+            self._sim.prepare()
+        except Exception as exc:  # the kernels then load in the first doStep instead
+            self.log(f"the compiled kernels could not be loaded at initialization "
+                     f"({type(exc).__name__}: {exc}); the first doStep loads them",
+                     Fmi2Status.warning)
+            return
+        self.log(f"compiled kernels ready in {time.perf_counter() - t0:.3f} s",
+                 Fmi2Status.ok, "logAll")
 
     def do_step(self, current_time, step_size):
         try:

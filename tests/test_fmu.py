@@ -660,6 +660,65 @@ def test_the_bundled_copy_runs_alone_and_all_of_it_is_used(unzipped, tmp_path):
     assert not unused, f"bundled but not imported by a run of the FMU: {unused}"
 
 
+_FIRST_STEP = r"""
+import json, sys, time
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+from numba.core.dispatcher import Dispatcher
+unzipped, bundle = sys.argv[1:]
+
+def loaded():
+    out = set()
+    for name, mod in list(sys.modules.items()):
+        if name == bundle or name.startswith(bundle + "."):
+            for attr, obj in vars(mod).items():
+                if isinstance(obj, Dispatcher):
+                    out |= {f"{name}.{attr}{sig}" for sig in obj.signatures}
+    return out
+
+md = read_model_description(unzipped)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="first")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.setInteger([vr["nx"], vr["ny"], vr["steps_per_period"]], [10, 2, 16])
+fmu.setInteger([vr["direction"]], [1])
+fmu.exitInitializationMode()
+ready = loaded()
+h, t, walls = 1.0 / 1600, 0.0, []     # one nominal step of the default 100 Hz field
+for k in range(20):
+    if k == 10:
+        fmu.setReal([vr["axis.y"]], [0.5])
+    t0 = time.perf_counter()
+    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    walls.append(time.perf_counter() - t0)
+    t += h
+state = fmu.getFMUstate()
+fmu.setFMUstate(state)
+fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+print(json.dumps({"ready": len(ready), "after": sorted(loaded() - ready), "walls": walls}))
+sys.stdout.flush()
+import os
+os._exit(0)      # as _RUN_ALONE: the exit handlers are another test's subject
+"""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba not installed")
+def test_the_fmu_loads_its_kernels_at_initialization_not_in_the_first_step(unzipped, tmp_path):
+    """In a fresh process the FMU loads its compiled kernels when it leaves its
+    initialization mode (Swimmer.prepare): its doSteps, with a cold start, periodic
+    steps, a tilted axis and a restored FMU state, then load none."""
+    pkg = _bundle(unzipped)
+    r = subprocess.run([sys.executable, "-I", "-c", _FIRST_STEP, str(unzipped), pkg.name],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = json.loads(r.stdout.splitlines()[-1])
+    assert got["ready"] >= 15, got
+    assert got["after"] == [], got["after"]
+
+
 # ------------------------------------------------------------------------ C host
 
 def _python_runtime_env():

@@ -5,7 +5,12 @@ periods so that the file stays within a few minutes; the mesh-convergence study
 is in ``benchmarks/convergence_swimmer.py`` (and the ``slow`` test below).
 """
 
+import importlib.util
+import json
 import math
+import os
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -758,3 +763,81 @@ def test_a_rotating_field_cold_start_is_resolved_in_time():
     np.testing.assert_allclose(tb, ta, atol=1e-5)
     assert tilt_a < 0.5 and tilt_b < 0.5
     assert abs(ua) > 0.2
+
+
+# ------------------------------------------------------------- prepare()
+
+def test_prepare_leaves_the_swimmer_alone_and_the_run_is_the_same_bit_for_bit():
+    """prepare() works on a throwaway film: this swimmer's state is untouched, and a
+    run after it is the same, bit for bit, as a run without it (from rest, through
+    the cold start, and on with the tangent reused)."""
+    p = SwimmerParameters(nx=10, ny=2, steps_per_period=16)
+    plain, prepared = Swimmer(p), Swimmer(p)
+    before = prepared.get_state().to_bytes()
+    prepared.prepare()
+    assert prepared.get_state().to_bytes() == before
+    assert prepared.time == 0.0 and prepared.get_state().chord is None
+    for sim in (plain, prepared):
+        sim.advance(sim.dt, direction=1)
+        sim.advance(3 * sim.dt)
+    assert prepared.get_state().to_bytes() == plain.get_state().to_bytes()
+    prepared.prepare()                       # again, mid-run: still nothing changes
+    for sim in (plain, prepared):
+        sim.advance(2 * sim.dt)
+    assert prepared.get_state().to_bytes() == plain.get_state().to_bytes()
+
+
+_KERNEL_LOADS = r"""
+import json, sys
+import numpy as np
+from numba.core.dispatcher import Dispatcher
+from swimmer_fmu import Swimmer, SwimmerParameters
+from swimmer_fmu.solver import SwimmerState
+
+def loaded():
+    '''(module.kernel, signature) of every compiled kernel of the package loaded so far.'''
+    out = set()
+    for name, mod in list(sys.modules.items()):
+        if name.split(".")[0] != "swimmer_fmu":
+            continue
+        for attr, obj in vars(mod).items():
+            if isinstance(obj, Dispatcher):
+                out |= {f"{name}.{attr}{sig}" for sig in obj.signatures}
+    return out
+
+res = {}
+for design in ("bidirectional", "unidirectional"):
+    sim = Swimmer(SwimmerParameters(design=design, nx=10, ny=2, steps_per_period=16))
+    start = loaded()
+    sim.prepare()
+    ready = loaded()
+    sim.advance(sim.dt, direction=1)             # the cold start
+    sim.advance(sim.period)                      # periodic steps, the tangent reused
+    sim.advance(sim.period / 3, axis=[0.0, 0.3, 1.0])    # a tilted axis, cut steps
+    sim.theta_max(); sim.heading; sim.phase_lag(); sim.mean_velocity()
+    sim.magnetization_angle(0); sim.twist_profile()
+    sim.set_state(SwimmerState.from_bytes(sim.get_state().to_bytes()))   # as the FMU does
+    sim.advance(2 * sim.dt, direction=-1)
+    sim.theta_max(); sim.heading; sim.phase_lag(); sim.mean_velocity()
+    sim.magnetization_angle(0)
+    res[design] = {"by_prepare": sorted(ready - start), "after": sorted(loaded() - ready)}
+print(json.dumps(res))
+"""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba not installed")
+def test_after_prepare_the_steps_and_outputs_load_no_kernel(tmp_path):
+    """In a fresh process (where nothing is loaded yet), prepare() loads every compiled
+    kernel that a cold start, periodic steps, cut steps about a tilted axis, a state
+    restored from bytes, a reversal and the outputs call: none is loaded after it, for
+    either design. (A writable field frame once made numba load a second copy of two
+    output kernels; this test found it.)"""
+    env = dict(os.environ)
+    env.pop("SWIMMER_FMU_COMPILED", None)
+    r = subprocess.run([sys.executable, "-c", _KERNEL_LOADS], capture_output=True,
+                       text=True, timeout=600, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    got = json.loads(r.stdout.splitlines()[-1])
+    assert len(got["bidirectional"]["by_prepare"]) >= 15, got
+    for design, loads in got.items():
+        assert loads["after"] == [], (design, loads["after"])

@@ -26,11 +26,15 @@ from ..params import INTEGRATORS, SwimmerParameters, check_axis, check_direction
 from .model import build_film_model
 from .options import Globalize, SolverOptions
 from .recording import Recorder
-from .state import SwimmerState, check_state_values, extended_track, track_velocity
+from .state import SwimmerConvergenceError, SwimmerState, check_state_values, \
+    extended_track, track_velocity
 from .step import StepAttempt, Stepper
 from .substeps import ProgressReporter, advance_substeps
 
 __all__ = ["Swimmer"]
+
+#: The field (T) that :meth:`Swimmer.prepare` weakens for parameters with none.
+_PREPARE_FIELD = SwimmerParameters().field
 
 
 @functools.lru_cache(maxsize=1)
@@ -393,6 +397,43 @@ class Swimmer:
         if a is not None:
             self._state.field_frame = magnetics.transport_frame(self._state.field_frame, a,
                                                                 self._state.phase)
+
+    def prepare(self):
+        """Load the compiled kernels now, so that the first step does not pay for them.
+
+        In every new process, numba loads each compiled kernel from its on-disk
+        cache on the kernel's first call (about 0.5 s in all on the reference
+        machine; in an environment that has never compiled them, it compiles them
+        first, about half a minute once). Without this call the first step pays
+        that. A caller whose first step has a deadline calls this beforehand: a
+        host that steps in real time, a controller that times its loop. The FMU
+        calls it when it leaves its initialization mode.
+
+        This swimmer is not touched. The kernels run on a throwaway film of the
+        same design and solver settings: a 4 x 1 mesh, the field weakened
+        10^4-fold, one nominal step and the outputs. Its results are dropped, so
+        a run is the same bit for bit with or without this call. Calling it
+        again costs only that small step (a few milliseconds). Without numba, or
+        with ``SWIMMER_FMU_COMPILED=0``, there is nothing to load and it returns
+        at once.
+        """
+        from .._jit import enabled
+        if not enabled():
+            return
+        p = self.params
+        small = p.replace(nx=max(4, len(p.magnetic_boundaries) + 1), ny=1,
+                          field=1e-4 * (p.field if p.field > 0 else _PREPARE_FIELD))
+        film = Swimmer(small, integrator=self.integrator, blas_threads=self.blas_threads,
+                       options=self.options)
+        try:
+            film.advance(film.dt, direction=1 if small.frequency > 0 else 0)
+        except SwimmerConvergenceError:
+            pass                # the kernels it reached are loaded; nothing else matters
+        film.theta_max()
+        film.magnetization_angle(0)
+        film.phase_lag()
+        film.mean_velocity()
+        _ = film.heading
 
     def advance(self, duration, field=None, direction=None, callback=None, substep=None,
                 on_try=None, axis=None):
