@@ -6,16 +6,20 @@ the benchmark
 
 1. brings a swimmer to its periodic state once (``bench_period.py``'s
    preparation: two static periods, then rotating periods) and saves it;
-2. in fresh processes, alternately (ABAB over ``--repeat`` rounds):
-   a. builds the default swimmer from the flat film and times its first step
-      (``advance(dt, direction=0)``), counting the tries, the sub-steps and
-      the tangent factorizations it took;
-   b. times one field period from the saved periodic state (as
+2. in fresh processes, in turn (the order rotated from round to round):
+   a. "lazy": builds the default swimmer from the flat film and times its first
+      step (``advance(dt, direction=0)``), counting the tries, the sub-steps and
+      the tangent factorizations it took; the step loads the compiled kernels;
+   b. "prepared": the same after ``Swimmer.prepare()`` (what the FMU does when
+      it leaves its initialization mode), timing the call and the first step
+      apart;
+   c. times one field period from the saved periodic state (as
       ``bench_period.py`` does);
-3. prints both times and their ratio (first step / periodic period) per round,
-   and the median and range of the ratio: the quantity of the goal (at most
-   two periodic periods), measured side by side so that the machine's load
-   cancels as far as it can.
+3. prints the times and their ratios to the periodic period per round, and the
+   median and range of each ratio: the first step of a prepared swimmer (the
+   quantity of the goal, at most two periodic periods), the lazy first step,
+   and the whole cold start of the prepared one (prepare plus first step),
+   measured side by side so that the machine's load cancels as far as it can.
 
 ``--load`` repeats the rounds with one busy process per core started by the
 benchmark. The static twist reached by the first step is printed too (so a
@@ -42,14 +46,19 @@ sys.path.insert(0, HERE)
 import bench_period  # noqa: E402  (same directory)
 
 
-def child_cold(nx, ny):
-    """First step of the default swimmer from the flat film, with its cost counts."""
+def child_cold(nx, ny, prepared=False):
+    """First step of the default swimmer from the flat film, with its cost counts;
+    ``prepared``: after ``Swimmer.prepare()``, timed apart (``prepare``)."""
     import warnings
 
     from swimmer_fmu import Swimmer, SwimmerParameters
     warnings.simplefilter("ignore")
     p = SwimmerParameters(nx=nx, ny=ny)
     sim = Swimmer(p)
+    t0 = time.perf_counter()
+    if prepared:
+        sim.prepare()
+    t_prepare = time.perf_counter() - t0
     counts = {"tries": 0, "factorizations": 0, "substeps": 0}
 
     def counted(s, attempt):
@@ -60,7 +69,8 @@ def child_cold(nx, ny):
     t0 = time.perf_counter()
     sim.advance(sim.dt, direction=0, on_try=counted)
     wall = time.perf_counter() - t0
-    return {"wall": wall, "tries": counts["tries"], "substeps": counts["substeps"],
+    return {"wall": wall, "prepare": t_prepare, "tries": counts["tries"],
+            "substeps": counts["substeps"],
             "factorizations": counts["factorizations"],
             "theta_max_deg": math.degrees(sim.theta_max())}
 
@@ -86,8 +96,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.child:
         mode, nx, ny, path = args.child
-        if mode == "cold":
-            out = child_cold(int(nx), int(ny))
+        if mode in ("lazy", "prepared"):
+            out = child_cold(int(nx), int(ny), prepared=mode == "prepared")
         else:
             out = bench_period.child_time("bidirectional", int(nx), int(ny), path)
         print(json.dumps(out))
@@ -110,27 +120,35 @@ def main(argv=None):
             load = bench_period.CpuLoad() if cond == "load" else None
             if load:
                 load.__enter__()
-            ratios = []
+            ratios = {"prepared": [], "lazy": [], "whole": []}
             try:
                 for k in range(args.repeat):
-                    pair = [("cold", None), ("period", None)]
-                    if k % 2:
-                        pair.reverse()
-                    res = {m: run(m, nx, ny, path) for m, _ in pair}
-                    c, q = res["cold"], res["period"]
-                    ratios.append(c["wall"] / q["wall"])
-                    print(f"  {cond} round {k}: first step {c['wall']:.3f} s ({c['tries']} tries, "
-                          f"{c['substeps']} sub-steps, {c['factorizations']} factorizations, "
-                          f"theta_max {c['theta_max_deg']:.3f} deg); periodic period "
-                          f"{q['wall']:.3f} s; ratio {ratios[-1]:.2f}", flush=True)
+                    order = ["prepared", "lazy", "period"]
+                    order = order[k % 3:] + order[:k % 3]
+                    res = {m: run(m, nx, ny, path) for m in order}
+                    pr, lz, q = res["prepared"], res["lazy"], res["period"]
+                    ratios["prepared"].append(pr["wall"] / q["wall"])
+                    ratios["lazy"].append(lz["wall"] / q["wall"])
+                    ratios["whole"].append((pr["prepare"] + pr["wall"]) / q["wall"])
+                    print(f"  {cond} round {k}: periodic period {q['wall']:.3f} s; prepared: "
+                          f"prepare {pr['prepare']:.3f} s, first step {pr['wall']:.3f} s "
+                          f"({pr['tries']} tries, {pr['substeps']} sub-steps, "
+                          f"{pr['factorizations']} factorizations, theta_max "
+                          f"{pr['theta_max_deg']:.3f} deg); lazy first step {lz['wall']:.3f} s "
+                          f"(theta_max {lz['theta_max_deg']:.3f} deg)", flush=True)
             finally:
                 if load:
                     load.__exit__(None, None, None)
             summary.append((f"{nx}x{ny}", cond, ratios))
-    print("\nfirst step / periodic period, median [min-max] (goal: <= 2)")
-    for mesh, cond, r in summary:
-        print(f"  {mesh:>6s} {cond:>5s}: {statistics.median(r):.2f} "
-              f"[{min(r):.2f}-{max(r):.2f}]")
+    print("\nin periodic periods, median [min-max]")
+    labels = {"prepared": "first step after prepare() (goal: <= 2)",
+              "lazy": "first step without prepare()",
+              "whole": "prepare() + first step"}
+    for mesh, cond, ratios in summary:
+        for key, label in labels.items():
+            r = ratios[key]
+            print(f"  {mesh:>6s} {cond:>5s}: {statistics.median(r):6.2f} "
+                  f"[{min(r):.2f}-{max(r):.2f}]  {label}")
     return 0
 
 
