@@ -96,6 +96,38 @@ def test_compiled_semi_analytic_batch_is_the_per_pair_kernel_of_the_assembly():
     assert relative(got, want) < 1e-13
 
 
+@needs_numba
+@pytest.mark.parametrize("deformed", [False, True], ids=["flat", "twisted"])
+def test_semi_analytic_blocks_do_not_depend_on_their_batch(deformed):
+    """The rule takes up to 64 pairs side by side, grouped by how many edges
+    contribute; each pair's block is still the bits of that pair computed alone.
+    On the assembly's own pairs of the 20 x 4 film (1455: singular pairs, pairs in
+    the film's plane with zero-weight edges on the flat grid, several batches of
+    each edge count), in their order and reversed."""
+    from swimmer_fmu.stokes import quadrature as q
+    m, x = film_state(20, 4)
+    if not deformed:
+        x = m.mesh.nodes
+    k = compiled._k()
+    nodes = np.ascontiguousarray(x)
+    tri = np.ascontiguousarray(m.triangles, dtype=np.int64)
+    area, cent, radii = k.geometry(nodes, tri)
+    ptr, elem, loc, _, _, _ = k.topology(tri, nodes.shape[0], area)
+    si, se, sv, _, _ = k.pair_lists(nodes, tri, cent, (q.ETA_NEAR * radii) ** 2,
+                                    (q.ETA_FAR * radii) ** 2, ptr, elem, loc)
+    g, gw, _, _ = compiled._rules(q.N_ANGULAR, q.N_NEAR)
+    assert si.size > 1000 and (sv >= 0).any() and (sv < 0).any()
+    batch = np.empty((si.size, 3, 3, 3))
+    k.sa_rule(nodes, tri, si, se, sv, g, gw, batch)
+    rev = np.empty_like(batch)
+    k.sa_rule(nodes, tri, si[::-1].copy(), se[::-1].copy(), sv[::-1].copy(), g, gw, rev)
+    np.testing.assert_array_equal(rev[::-1], batch)
+    one = np.empty((1, 3, 3, 3))
+    for i in range(si.size):
+        k.sa_rule(nodes, tri, si[i:i + 1], se[i:i + 1], sv[i:i + 1], g, gw, one)
+        np.testing.assert_array_equal(one[0], batch[i])
+
+
 def test_switch_is_read_at_call_time(monkeypatch):
     """``SWIMMER_FMU_COMPILED=0`` gives the array form, exactly, in the same process;
     so does a process without numba (``AVAILABLE`` False)."""
