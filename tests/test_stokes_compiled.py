@@ -98,9 +98,10 @@ def test_compiled_semi_analytic_batch_is_the_per_pair_kernel_of_the_assembly():
 
 @needs_numba
 @pytest.mark.parametrize("deformed", [False, True], ids=["flat", "twisted"])
-def test_semi_analytic_blocks_do_not_depend_on_their_batch(deformed):
-    """The rule takes up to 64 pairs side by side, grouped by how many edges
-    contribute; each pair's block is still the bits of that pair computed alone.
+def test_near_pair_blocks_do_not_depend_on_their_batch(deformed):
+    """The semi-analytic rule takes up to 64 pairs side by side, grouped by how many
+    edges contribute, and the Gauss rule 64 pairs; each pair's block is still the
+    bits of that pair computed alone.
     On the assembly's own pairs of the 20 x 4 film (1455: singular pairs, pairs in
     the film's plane with zero-weight edges on the flat grid, several batches of
     each edge count), in their order and reversed."""
@@ -113,9 +114,9 @@ def test_semi_analytic_blocks_do_not_depend_on_their_batch(deformed):
     tri = np.ascontiguousarray(m.triangles, dtype=np.int64)
     area, cent, radii = k.geometry(nodes, tri)
     ptr, elem, loc, _, _, _ = k.topology(tri, nodes.shape[0], area)
-    si, se, sv, _, _ = k.pair_lists(nodes, tri, cent, (q.ETA_NEAR * radii) ** 2,
-                                    (q.ETA_FAR * radii) ** 2, ptr, elem, loc)
-    g, gw, _, _ = compiled._rules(q.N_ANGULAR, q.N_NEAR)
+    si, se, sv, gi, ge = k.pair_lists(nodes, tri, cent, (q.ETA_NEAR * radii) ** 2,
+                                      (q.ETA_FAR * radii) ** 2, ptr, elem, loc)
+    g, gw, bary, wq = compiled._rules(q.N_ANGULAR, q.N_NEAR)
     assert si.size > 1000 and (sv >= 0).any() and (sv < 0).any()
     batch = np.empty((si.size, 3, 3, 3))
     k.sa_rule(nodes, tri, si, se, sv, g, gw, batch)
@@ -125,6 +126,13 @@ def test_semi_analytic_blocks_do_not_depend_on_their_batch(deformed):
     one = np.empty((1, 3, 3, 3))
     for i in range(si.size):
         k.sa_rule(nodes, tri, si[i:i + 1], se[i:i + 1], sv[i:i + 1], g, gw, one)
+        np.testing.assert_array_equal(one[0], batch[i])
+    # the Gauss rule of the next ring of pairs, side by side as well (2590 pairs)
+    assert gi.size > 1000
+    batch = np.empty((gi.size, 3, 3, 3))
+    k.gauss_rule(nodes, tri, area, gi, ge, bary, wq, batch)
+    for i in range(gi.size):
+        k.gauss_rule(nodes, tri, area, gi[i:i + 1], ge[i:i + 1], bary, wq, one)
         np.testing.assert_array_equal(one[0], batch[i])
 
 

@@ -444,53 +444,98 @@ def mid_rule(nodes, tri, area, pi, pe, blocks):
                     blocks[p, a, j, k] = w * (K[a, j, k] + K[am, j, k])
 
 
+# rows of the Gauss rule's lane scratch (each _LANES long): the 18 sums (a * 6 + c,
+# c the upper entries 00 01 02 11 12 22), the node, the vertices and the area
+_GX = 18 * _LANES
+_GY = 21 * _LANES
+_GA = 30 * _LANES
+_GROWS = 31
+
+
 @_jit
 def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
     """Collapsed Gauss rule of the pairs (node ``pi[p]``, triangle ``pe[p]``),
-    ``blocks`` (P, 3, 3, 3), as :func:`.quadrature.gauss_pairs`: the Stokeslets
-    of a pair's points first (a pass whose square roots and divisions run in
-    vector lanes), then their sums, point by point in order; the Stokeslet is
-    symmetric, so only its upper part is summed (the same bits)."""
+    ``blocks`` (P, 3, 3, 3), as :func:`.quadrature.gauss_pairs`. Up to ``_LANES``
+    pairs go side by side, each quantity a row of one scratch array, so that the
+    Stokeslets of a point (square roots, divisions) and their sums run in vector
+    lanes; each pair's sums still run over its points in order, and the Stokeslet
+    is symmetric, so only its upper part is summed (the same bits as one pair at a
+    time)."""
     nq = wq.shape[0]
-    Y = np.empty((3, 3))
-    Kq = np.empty((6, nq))
-    for p in range(pi.shape[0]):
-        x = nodes[pi[p]]
-        for r in range(3):
+    P = pi.shape[0]
+    S = np.empty(_GROWS * _LANES)
+    for start in range(0, P, _LANES):
+        L = min(_LANES, P - start)
+        for l in range(L):
+            p = start + l
+            n = pi[p]
             for c in range(3):
-                Y[r, c] = nodes[tri[pe[p], r], c]
-        ar = area[pe[p]]
-        out = blocks[p]
+                S[_GX + c * _LANES + l] = nodes[n, c]
+            for r in range(3):
+                v = tri[pe[p], r]
+                for c in range(3):
+                    S[_GY + (3 * r + c) * _LANES + l] = nodes[v, c]
+            S[_GA + l] = area[pe[p]]
+        for m in range(18):
+            for l in range(L):
+                S[m * _LANES + l] = 0.0
         for q in range(nq):
-            rx = x[0] - (bary[q, 0] * Y[0, 0] + bary[q, 1] * Y[1, 0] + bary[q, 2] * Y[2, 0])
-            ry = x[1] - (bary[q, 0] * Y[0, 1] + bary[q, 1] * Y[1, 1] + bary[q, 2] * Y[2, 1])
-            rz = x[2] - (bary[q, 0] * Y[0, 2] + bary[q, 1] * Y[1, 2] + bary[q, 2] * Y[2, 2])
-            # as _stokeslet
-            r2 = rx * rx + ry * ry + rz * rz
-            inv = 1.0 / math.sqrt(r2) if r2 > 0.0 else 0.0
-            inv3 = inv * inv * inv
-            Kq[0, q] = rx * rx * inv3 + inv
-            Kq[1, q] = rx * ry * inv3
-            Kq[2, q] = rx * rz * inv3
-            Kq[3, q] = ry * ry * inv3 + inv
-            Kq[4, q] = ry * rz * inv3
-            Kq[5, q] = rz * rz * inv3 + inv
-        for a in range(3):
-            s00 = s01 = s02 = s11 = s12 = s22 = 0.0
-            for q in range(nq):
-                wa = ar * (wq[q] * bary[q, a])
-                s00 += wa * Kq[0, q]
-                s01 += wa * Kq[1, q]
-                s02 += wa * Kq[2, q]
-                s11 += wa * Kq[3, q]
-                s12 += wa * Kq[4, q]
-                s22 += wa * Kq[5, q]
-            out[a, 0, 0] = s00
-            out[a, 0, 1] = out[a, 1, 0] = s01
-            out[a, 0, 2] = out[a, 2, 0] = s02
-            out[a, 1, 1] = s11
-            out[a, 1, 2] = out[a, 2, 1] = s12
-            out[a, 2, 2] = s22
+            b0 = bary[q, 0]
+            b1 = bary[q, 1]
+            b2 = bary[q, 2]
+            w0 = wq[q] * b0
+            w1 = wq[q] * b1
+            w2 = wq[q] * b2
+            for l in range(L):
+                rx = S[_GX + l] - (b0 * S[_GY + l] + b1 * S[_GY + 3 * _LANES + l]
+                                   + b2 * S[_GY + 6 * _LANES + l])
+                ry = S[_GX + _LANES + l] - (b0 * S[_GY + _LANES + l]
+                                            + b1 * S[_GY + 4 * _LANES + l]
+                                            + b2 * S[_GY + 7 * _LANES + l])
+                rz = S[_GX + 2 * _LANES + l] - (b0 * S[_GY + 2 * _LANES + l]
+                                                + b1 * S[_GY + 5 * _LANES + l]
+                                                + b2 * S[_GY + 8 * _LANES + l])
+                r2 = rx * rx + ry * ry + rz * rz
+                inv = 1.0 / math.sqrt(r2) if r2 > 0.0 else 0.0
+                inv3 = inv * inv * inv
+                k0 = rx * rx * inv3 + inv
+                k1 = rx * ry * inv3
+                k2 = rx * rz * inv3
+                k3 = ry * ry * inv3 + inv
+                k4 = ry * rz * inv3
+                k5 = rz * rz * inv3 + inv
+                ar = S[_GA + l]
+                wa = ar * w0
+                S[0 * _LANES + l] += wa * k0
+                S[1 * _LANES + l] += wa * k1
+                S[2 * _LANES + l] += wa * k2
+                S[3 * _LANES + l] += wa * k3
+                S[4 * _LANES + l] += wa * k4
+                S[5 * _LANES + l] += wa * k5
+                wa = ar * w1
+                S[6 * _LANES + l] += wa * k0
+                S[7 * _LANES + l] += wa * k1
+                S[8 * _LANES + l] += wa * k2
+                S[9 * _LANES + l] += wa * k3
+                S[10 * _LANES + l] += wa * k4
+                S[11 * _LANES + l] += wa * k5
+                wa = ar * w2
+                S[12 * _LANES + l] += wa * k0
+                S[13 * _LANES + l] += wa * k1
+                S[14 * _LANES + l] += wa * k2
+                S[15 * _LANES + l] += wa * k3
+                S[16 * _LANES + l] += wa * k4
+                S[17 * _LANES + l] += wa * k5
+        for l in range(L):
+            out = blocks[start + l]
+            for a in range(3):
+                o = 6 * a * _LANES + l
+                out[a, 0, 0] = S[o]
+                out[a, 0, 1] = out[a, 1, 0] = S[o + _LANES]
+                out[a, 0, 2] = out[a, 2, 0] = S[o + 2 * _LANES]
+                out[a, 1, 1] = S[o + 3 * _LANES]
+                out[a, 1, 2] = out[a, 2, 1] = S[o + 4 * _LANES]
+                out[a, 2, 2] = S[o + 5 * _LANES]
 
 
 @_jit
