@@ -284,6 +284,10 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
                         c6 = wt * zK3
                         c7 = wt * K3
                         c8 = wt * K4
+                        # the 33 sums, written out (rows: mom0, mom1, then for each j the
+                        # V2 V3 W1 and upper M1 M2 T3 entries that start at j): with constant
+                        # rows the loop over the lanes vectorizes, an inner loop over j, k, m
+                        # would index a small array that every lane writes
                         S[0 * _LANES + l] += wt * I1
                         S[1 * _LANES + l] += wt * z2K1
                         S[2 * _LANES + l] += c2 * d0
