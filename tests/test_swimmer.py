@@ -787,6 +787,22 @@ def test_prepare_leaves_the_swimmer_alone_and_the_run_is_the_same_bit_for_bit():
     assert prepared.get_state().to_bytes() == plain.get_state().to_bytes()
 
 
+@pytest.mark.parametrize("kw", [
+    {"design": "unidirectional", "magnetic_fraction": 1.0},   # fully magnetic
+    {"frequency": 0.0},                                        # a field that holds still
+    {"field": 0.0, "magnetization": 0.0},                      # no field at all
+    {"integrator": "backward_euler", "mesh_grading": "uniform", "magnetic_fraction": 0.5},
+], ids=["fully-magnetic", "static", "no-field", "backward-euler-uniform"])
+def test_prepare_works_for_other_parameters_and_changes_nothing(kw):
+    """Its throwaway film is made from the swimmer's parameters (a 4 x 1 mesh, the field
+    weakened or, with none, a weak one): it is valid and leaves the swimmer alone for
+    parameters far from the default too."""
+    sim = Swimmer(SwimmerParameters(nx=10, ny=2, **kw))
+    before = sim.get_state().to_bytes()
+    sim.prepare()
+    assert sim.get_state().to_bytes() == before
+
+
 _KERNEL_LOADS = r"""
 import json, sys
 import numpy as np

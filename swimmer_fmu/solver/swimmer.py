@@ -413,7 +413,7 @@ class Swimmer:
         same design and solver settings: a 4 x 1 mesh, the field weakened
         10^4-fold, one nominal step and the outputs. Its results are dropped, so
         a run is the same bit for bit with or without this call. Calling it
-        again costs only that small step (a few milliseconds). Without numba, or
+        again costs only that small step (10-20 ms). Without numba, or
         with ``SWIMMER_FMU_COMPILED=0``, there is nothing to load and it returns
         at once.
         """
