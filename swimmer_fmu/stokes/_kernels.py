@@ -85,6 +85,7 @@ def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
     nq = wq.shape[0]
     P = pi.shape[0]
     S = np.empty(_GROWS * _LANES)
+    wa_q = np.empty(3)      # a point's weight times each shape function there
     for start in range(0, P, _LANES):
         L = min(_LANES, P - start)
         for l in range(L):
@@ -104,9 +105,8 @@ def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
             b0 = bary[q, 0]
             b1 = bary[q, 1]
             b2 = bary[q, 2]
-            w0 = wq[q] * b0
-            w1 = wq[q] * b1
-            w2 = wq[q] * b2
+            for a in range(3):
+                wa_q[a] = wq[q] * bary[q, a]
             for l in range(L):
                 rx = S[_GX + l] - (b0 * S[_GY + l] + b1 * S[_GY + 3 * _LANES + l]
                                    + b2 * S[_GY + 6 * _LANES + l])
@@ -126,27 +126,15 @@ def gauss_rule(nodes, tri, area, pi, pe, bary, wq, blocks):
                 k4 = ry * rz * inv3
                 k5 = rz * rz * inv3 + inv
                 ar = S[_GA + l]
-                wa = ar * w0
-                S[0 * _LANES + l] += wa * k0
-                S[1 * _LANES + l] += wa * k1
-                S[2 * _LANES + l] += wa * k2
-                S[3 * _LANES + l] += wa * k3
-                S[4 * _LANES + l] += wa * k4
-                S[5 * _LANES + l] += wa * k5
-                wa = ar * w1
-                S[6 * _LANES + l] += wa * k0
-                S[7 * _LANES + l] += wa * k1
-                S[8 * _LANES + l] += wa * k2
-                S[9 * _LANES + l] += wa * k3
-                S[10 * _LANES + l] += wa * k4
-                S[11 * _LANES + l] += wa * k5
-                wa = ar * w2
-                S[12 * _LANES + l] += wa * k0
-                S[13 * _LANES + l] += wa * k1
-                S[14 * _LANES + l] += wa * k2
-                S[15 * _LANES + l] += wa * k3
-                S[16 * _LANES + l] += wa * k4
-                S[17 * _LANES + l] += wa * k5
+                for a in range(3):
+                    wa = ar * wa_q[a]
+                    o = 6 * a * _LANES + l
+                    S[o] += wa * k0
+                    S[o + _LANES] += wa * k1
+                    S[o + 2 * _LANES] += wa * k2
+                    S[o + 3 * _LANES] += wa * k3
+                    S[o + 4 * _LANES] += wa * k4
+                    S[o + 5 * _LANES] += wa * k5
         for l in range(L):
             out = blocks[start + l]
             for a in range(3):
