@@ -54,7 +54,6 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
     within 2e-15 of the largest on the demo film).
     """
     nq = g.shape[0]
-    np2 = 2 * nq
     P = pi.shape[0]
     # ---- pass 1: each pair's plane frame and its active edges (scalar)
     nvp = np.empty((P, 3))
@@ -74,7 +73,6 @@ def sa_rule(nodes, tri, pi, pe, pv, g, gw, blocks):
     pp = np.empty(3)
     a_ = np.empty(3)
     f = np.empty(3)
-    lohi = np.empty(3)
     for p in range(P):
         x = nodes[pi[p]]
         vk = pv[p]
