@@ -25,10 +25,30 @@ AVAILABLE = importlib.util.find_spec("numba") is not None
 ENV = "SWIMMER_FMU_COMPILED"
 
 
+# os.environ's own mapping (bytes or str keys as the platform has them) and the
+# switch's key in it: a lookup there is what os.environ.get makes, without the
+# KeyError that get raises and catches inside when the variable is unset (2 us,
+# against 0.05 us, and the solver reads the switch about 15 times a step).
+# Another Python without them reads os.environ.
+_ENVIRON_DATA = getattr(os.environ, "_data", None)
+try:
+    _ENV_KEY = os.environ.encodekey(ENV)
+except Exception:                # pragma: no cover - not CPython's os
+    _ENVIRON_DATA = None
+
+
 def enabled():
     """True when the compiled kernels are to be used now (numba installed and
-    ``SWIMMER_FMU_COMPILED`` not ``0``)."""
-    return AVAILABLE and os.environ.get(ENV, "1").strip() != "0"
+    ``SWIMMER_FMU_COMPILED`` not ``0``; read at every call)."""
+    if not AVAILABLE:
+        return False
+    if _ENVIRON_DATA is None:    # pragma: no cover - not CPython's os
+        value = os.environ.get(ENV)
+    else:
+        value = _ENVIRON_DATA.get(_ENV_KEY)
+        if value is not None:
+            value = os.environ.decodevalue(value)
+    return value is None or value.strip() != "0"
 
 
 def njit(fn=None, *, inline=False):

@@ -37,11 +37,13 @@ else from the package.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field as dc_field
 
 import numpy as np
 
+from . import _jit
 from ._vec import dot, norm
 
 __all__ = [
@@ -354,10 +356,10 @@ def _loads(positions, triangles, moments_ref, B, magnitudes):
 
 def _compiled():
     """True when the compiled kernels are to be used (:func:`swimmer_fmu._jit.enabled`)."""
-    from . import _jit
     return _jit.enabled()
 
 
+@functools.cache
 def _kernels():
     from . import _magnetic_kernels  # imports numba; compiles or loads on first call
     return _magnetic_kernels

@@ -10,6 +10,7 @@ asserted is 1e-13. (Entry by entry the relative difference is large only where a
 entry is a cancellation: entries zero by symmetry come out as +-1e-22 in either form.)
 """
 
+import os
 import subprocess
 import sys
 
@@ -145,6 +146,16 @@ def test_switch_is_read_at_call_time(monkeypatch):
     want = unscaled_single_layer_array(x, m.triangles) * (1.0 / (8.0 * np.pi * MU))
     np.testing.assert_array_equal(single_layer_matrix(x, m.triangles, MU), want)
     monkeypatch.setenv(_jit.ENV, "1")
+    assert _jit.enabled() == _jit.AVAILABLE
+    # the live environment, however it was changed (the switch reads os.environ's own
+    # mapping): unset, set to " 0 ", set back
+    monkeypatch.delenv(_jit.ENV)
+    assert _jit.enabled() == _jit.AVAILABLE
+    os.environ[_jit.ENV] = " 0 "
+    assert not _jit.enabled()
+    os.environ[_jit.ENV] = "1"
+    assert _jit.enabled() == _jit.AVAILABLE
+    del os.environ[_jit.ENV]
     assert _jit.enabled() == _jit.AVAILABLE
     monkeypatch.setattr(_jit, "AVAILABLE", False)
     assert not _jit.enabled()

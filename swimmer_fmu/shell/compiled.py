@@ -21,12 +21,16 @@ swimmer_fmu`` stays fast for the processes that never assemble a shell.
 
 from __future__ import annotations
 
+import functools
+
 from .._jit import AVAILABLE, ENV, enabled
 
 __all__ = ["AVAILABLE", "ENV", "enabled", "kernels"]
 
 
+@functools.cache
 def kernels():
-    """The compiled kernels' module (imports numba on the first call)."""
-    from . import _kernels      # after the first call, a lookup (importlib's is slower)
+    """The compiled kernels' module (imports numba on the first call; after it, the
+    cached module: an import statement costs about 1 us a call)."""
+    from . import _kernels
     return _kernels

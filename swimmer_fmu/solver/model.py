@@ -26,6 +26,7 @@ from ..mesh import Mesh, film_mesh
 from ..params import SwimmerParameters
 from ..shell import ShellModel
 from ..stokes import traction_force_matrix
+from .state import _output_kernels
 
 __all__ = ["FilmModel", "build_film_model", "memory_estimate", "available_memory"]
 
@@ -209,12 +210,6 @@ class FilmModel:
             return float(_output_kernels().moment_angle(_c(X), tri, m, F, default))
         mom = magnetics.element_moments(X, tri, m).sum(axis=0)
         return float(_plane_angle(mom, frame))
-
-
-def _output_kernels():
-    """The compiled kernels of the outputs (imports numba on first use)."""
-    from . import _output_kernels as k
-    return k
 
 
 def _c(X):

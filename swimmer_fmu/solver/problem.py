@@ -15,6 +15,7 @@ factorizations and adds its wall times to the swimmer's ``timings``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time as _time
 
@@ -49,6 +50,7 @@ def solve_tangent(lu, b):
     return _lu_solve(lu, b, trans=1)
 
 
+@functools.cache
 def _kernels():
     """The compiled kernels of the Newton updates (imports numba on first use)."""
     from . import _kernels as k

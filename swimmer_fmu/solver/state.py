@@ -8,6 +8,7 @@ swimmer left at its last converged state.
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -202,17 +203,14 @@ class SwimmerState:
     def copy(self):
         """A deep copy (arrays copied, scalars as plain Python numbers)."""
         values = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, np.ndarray):
+        for name in _STATE_FIELDS:
+            v = getattr(self, name)
+            t = type(v)
+            if t is np.ndarray:
                 v = np.array(v, copy=True)
-            elif isinstance(v, (bool, np.bool_)):
-                v = bool(v)
-            elif isinstance(v, (int, np.integer)):
-                v = int(v)
-            elif isinstance(v, (float, np.floating)):
-                v = float(v)
-            values[f.name] = v
+            elif t not in _KEPT_AS_IS:       # (a Python float, int, bool, str, None or
+                v = _plain(v)                # Chord is kept: immutable and plain)
+            values[name] = v
         return SwimmerState(**values)
 
     def to_bytes(self):
@@ -264,6 +262,23 @@ class SwimmerState:
         except TypeError as exc:
             raise ValueError(f"serialized swimmer state is incomplete: {exc}") from None
 
+
+_STATE_FIELDS = tuple(f.name for f in fields(SwimmerState))
+_KEPT_AS_IS = frozenset({float, int, bool, str, type(None), Chord})
+
+
+def _plain(v):
+    """A state value as :meth:`SwimmerState.copy` keeps it: a copy of an array
+    (also a subclass's, as a plain ndarray), a numpy scalar as the Python number."""
+    if isinstance(v, np.ndarray):
+        return np.array(v, copy=True)
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    return v
 
 
 def _encode_scalar(name, v):
@@ -388,6 +403,13 @@ def check_state_values(state, n):
 
 
 
+@functools.cache
+def _output_kernels():
+    """The compiled kernels of the outputs (imports numba on first use)."""
+    from . import _output_kernels as k
+    return k
+
+
 def track_velocity(track, window):
     """Mean centroid velocity (3,), m/s, over the last ``window`` seconds of a track
     (``[t, cx, cy, cz]`` rows), cut to the time it covers; zero over no time. The
@@ -395,9 +417,8 @@ def track_velocity(track, window):
     tr = track
     if _jit.enabled() and tr.dtype == np.float64 and tr.ndim == 2 and tr.shape[1] == 4 \
             and tr.shape[0] >= 1:
-        from . import _output_kernels
         out = np.empty(3)
-        _output_kernels.track_velocity(np.ascontiguousarray(tr), float(window), out)
+        _output_kernels().track_velocity(np.ascontiguousarray(tr), float(window), out)
         return out
     t1 = tr[-1, 0]
     t0 = max(t1 - window, tr[0, 0])

@@ -33,6 +33,7 @@ from .._jit import AVAILABLE, enabled
 __all__ = ["AVAILABLE", "Workspace", "enabled", "semi_analytic_pairs", "single_layer"]
 
 
+@functools.cache
 def _k():
     from . import _kernels  # imports numba; kernels compile or load on first call
     return _kernels
