@@ -42,6 +42,9 @@ def norm(v):
 def skew(v):
     """Skew matrices (..., 3, 3) of vectors v (..., 3): ``skew(a) @ b = a x b``."""
     v = np.asarray(v)
+    if v.shape == (3,):          # one vector (a step's spin): the same entries, 10x sooner
+        x, y, w = v
+        return np.array([[0, -w, y], [w, 0, -x], [-y, x, 0]], dtype=v.dtype)
     z = np.zeros_like(v[..., 0])
     return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
                      np.stack([v[..., 2], z, -v[..., 0]], -1),

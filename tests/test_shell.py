@@ -551,6 +551,19 @@ def test_skew():
     assert np.allclose(skew(a) @ b, np.cross(a, b))
 
 
+def test_skew_of_one_vector_is_the_batched_skew_bit_for_bit():
+    """The single-vector path of skew gives the entries of the batched one exactly:
+    signed zeros, complex and integer vectors, NaN and inf included."""
+    rng = np.random.default_rng(11)
+    cases = [rng.normal(size=3), np.array([0.0, -0.0, 5.0]), np.array([1 + 2j, 3j, -1.0]),
+             np.array([1, -2, 3]), np.array([np.nan, np.inf, -0.0])]
+    for v in cases:
+        one = skew(v)
+        batched = skew(v[None])[0]
+        assert one.dtype == batched.dtype and one.shape == (3, 3)
+        assert one.tobytes() == batched.tobytes(), v
+
+
 def test_vector_helpers_match_numpy():
     """The shared helpers of swimmer_fmu._vec: batched, broadcasting, and equal to
     numpy's cross, dot and norm (to round-off: they are other expressions)."""
