@@ -379,13 +379,11 @@ class ChiralSwimmer(Fmi2Slave):
 
     # ------------------------------------------------------------------ outputs
     def _update_outputs(self):
-        s = self._sim
-        c, v = s.centroid, s.velocity
-        res = s.equilibrium_residual
-        e = s.heading
+        o = self._sim.outputs()
+        c, v, res, e = o.centroid, o.velocity, o.equilibrium_residual, o.heading
         self._out = [float(c[0]), float(c[1]), float(c[2]), float(v[0]), float(v[1]),
-                     float(v[2]), float(s.mean_velocity()[0]), float(s.theta_max()),
-                     float(s.phase_lag()), float(max(res[0], res[1])), float(e[0]),
+                     float(v[2]), float(o.mean_velocity[0]), float(o.theta_max),
+                     float(o.phase_lag), float(max(res[0], res[1])), float(e[0]),
                      float(e[1]), float(e[2])]
 
     # ------------------------------------------------------------------ FMU state

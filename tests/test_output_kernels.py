@@ -100,3 +100,51 @@ def test_swimmer_outputs_equal_the_array_forms_along_a_run(forms):
             assert np.max(np.abs(np.subtract(got, want))) <= 1e-13 * scale, name
         got, want = forms(lambda: sim.heading)
         assert np.max(np.abs(got - want)) <= 1e-13
+
+
+def _one_by_one(sim):
+    return (sim.centroid, sim.velocity, sim.mean_velocity(), sim.theta_max(),
+            sim.phase_lag(), sim.heading, sim.equilibrium_residual)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("design", ["bidirectional", "unidirectional"])
+def test_outputs_in_one_call_are_the_outputs_one_by_one(design, compiled, monkeypatch):
+    """``Swimmer.outputs()`` (what the FMU reports after each doStep, one compiled call)
+    gives the bits of the separate calls: at t = 0, along a run with a reversal and a
+    tilted axis, after a restore; with the compiled kernels and with the array forms."""
+    if not compiled:
+        monkeypatch.setenv(_jit.ENV, "0")
+    elif not _jit.AVAILABLE:
+        pytest.skip("numba is not installed")
+    p = SwimmerParameters(design=design, nx=10, ny=2)
+    sim = Swimmer(p)
+    checked = 0
+
+    def check():
+        nonlocal checked
+        got = sim.outputs()
+        assert got._fields == ("centroid", "velocity", "mean_velocity", "theta_max",
+                               "phase_lag", "heading", "equilibrium_residual")
+        for name, a, b in zip(got._fields, got, _one_by_one(sim)):
+            assert np.asarray(a).dtype == np.asarray(b).dtype, name
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), (name, a, b)
+        checked += 1
+
+    check()                                        # t = 0: a one-row track
+    sim.advance(0.5 * p.period, direction=0)
+    check()
+    for kw in ({"direction": 1}, {"direction": -1}, {"axis": (1.0, 0.3, 0.1)},
+               {"axis": (-0.2, 1.0, 0.4), "direction": 1}):
+        sim.advance(0.7 * p.period, **kw)
+        check()
+    st = sim.get_state()
+    sim = Swimmer(p)
+    sim.set_state(st)
+    check()
+    # the outputs are copies: changing them leaves the swimmer's alone
+    o = sim.outputs()
+    o.velocity[:] = np.nan
+    o.equilibrium_residual[:] = np.nan
+    assert np.all(np.isfinite(sim.velocity)) and np.all(np.isfinite(sim.equilibrium_residual))
+    assert checked == 7

@@ -57,9 +57,9 @@ from .options import FarRetry, Globalize, SolverOptions
 from .recording import Recorder, SimulationResult
 from .state import SwimmerConvergenceError, SwimmerState
 from .step import StepAttempt
-from .swimmer import Swimmer
+from .swimmer import Swimmer, SwimmerOutputs
 
-__all__ = ["Swimmer", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
+__all__ = ["Swimmer", "SwimmerOutputs", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
            "Recorder", "INTEGRATORS", "memory_estimate", "available_memory", "SolverOptions",
            "Globalize", "FarRetry", "StepAttempt", "NewtonResult", "FilmModel",
            "build_film_model"]

@@ -11,6 +11,8 @@ formulas: :func:`twist_max` the largest twist of ``FilmModel.twist`` (with
 the angle of a magnetic part's net moment (``FilmModel.magnetization_angle``) and
 :func:`track_velocity` that of ``state.track_velocity`` (``np.interp``'s linear
 interpolation). The forms agree to round-off (``tests/test_output_kernels.py``).
+:func:`outputs` makes the four in one call (``Swimmer.outputs``, once per ``doStep``):
+the same kernels, the same bits, one dispatch instead of four.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 from .._jit import njit as _jit
 from .._magnetic_kernels import element_moments
 
-__all__ = ["heading", "moment_angle", "track_velocity", "twist_max"]
+__all__ = ["heading", "moment_angle", "outputs", "track_velocity", "twist_max"]
 
 
 @_jit(inline=True)
@@ -139,3 +141,14 @@ def track_velocity(track, window, out):
         return
     for c in range(3):
         out[c] = (track[n - 1, c + 1] - _interp(t0, track[:, 0], track[:, c + 1])) / (t1 - t0)
+
+
+@_jit
+def outputs(X, top, bottom, a, b, tri, moments, F, default, track, window, out):
+    """:func:`heading` into ``out[0:3]``, :func:`track_velocity` into ``out[3:6]``,
+    :func:`twist_max` into ``out[6]`` and :func:`moment_angle` of ``tri`` into
+    ``out[7]``: the same calls as one by one."""
+    heading(X, a, b, out[0:3])
+    track_velocity(track, window, out[3:6])
+    out[6] = twist_max(X, top, bottom, F, default)
+    out[7] = moment_angle(X, tri, moments, F, default)

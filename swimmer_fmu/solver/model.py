@@ -26,7 +26,7 @@ from ..mesh import Mesh, film_mesh
 from ..params import SwimmerParameters
 from ..shell import ShellModel
 from ..stokes import traction_force_matrix
-from .state import _output_kernels
+from .state import _is_track, _output_kernels, track_velocity
 
 __all__ = ["FilmModel", "build_film_model", "memory_estimate", "available_memory"]
 
@@ -204,12 +204,34 @@ class FilmModel:
         """Angle (rad) in the (e1, e2) plane of the field ``frame`` (default: the
         y-z plane, from +y) of the net moment of magnetic part ``part`` of the film
         at positions ``X``."""
-        tri, m = self._parts.get(part, (np.zeros((0, 3), np.int64), np.zeros((0, 3))))
+        tri, m = self._part(part)
         if _jit.enabled():
             F, default = _frame_args(frame)
             return float(_output_kernels().moment_angle(_c(X), tri, m, F, default))
         mom = magnetics.element_moments(X, tri, m).sum(axis=0)
         return float(_plane_angle(mom, frame))
+
+    def outputs(self, X, track, window, frame=None):
+        """``(heading, mean velocity, largest twist, angle of part 0's moment)`` at
+        positions ``X`` with the centroid ``track`` over ``window`` s: what
+        :meth:`heading`, :func:`~swimmer_fmu.solver.state.track_velocity`,
+        :meth:`twist_max` and :meth:`magnetization_angle` return, the same bits, in
+        one compiled call when the kernels are on."""
+        if _jit.enabled() and _is_track(track):
+            s = self._node_sets
+            tri, m = self._part(0)
+            F, default = _frame_args(frame)
+            out = np.empty(8)
+            _output_kernels().outputs(_c(X), s["edge_y_max"], s["edge_y_min"],
+                                      s["end_x_max"], s["end_x_min"], tri, m, F, default,
+                                      np.ascontiguousarray(track), float(window), out)
+            return out[0:3], out[3:6], float(out[6]), float(out[7])
+        return (self.heading(X), track_velocity(track, window), self.twist_max(X, frame),
+                self.magnetization_angle(X, 0, frame))
+
+    def _part(self, part):
+        """The magnetic triangles and reference moments of part ``part`` (none: empty)."""
+        return self._parts.get(part, (np.zeros((0, 3), np.int64), np.zeros((0, 3))))
 
 
 def _c(X):

@@ -410,13 +410,17 @@ def _output_kernels():
     return k
 
 
+def _is_track(tr):
+    """Whether ``tr`` is a track the compiled kernels take: float64, (k >= 1, 4)."""
+    return tr.dtype == np.float64 and tr.ndim == 2 and tr.shape[1] == 4 and tr.shape[0] >= 1
+
+
 def track_velocity(track, window):
     """Mean centroid velocity (3,), m/s, over the last ``window`` seconds of a track
     (``[t, cx, cy, cz]`` rows), cut to the time it covers; zero over no time. The
     centroid is interpolated linearly between the rows."""
     tr = track
-    if _jit.enabled() and tr.dtype == np.float64 and tr.ndim == 2 and tr.shape[1] == 4 \
-            and tr.shape[0] >= 1:
+    if _jit.enabled() and _is_track(tr):
         out = np.empty(3)
         _output_kernels().track_velocity(np.ascontiguousarray(tr), float(window), out)
         return out
