@@ -59,7 +59,7 @@ from .state import SwimmerConvergenceError, SwimmerState
 from .step import StepAttempt
 from .swimmer import Swimmer, SwimmerOutputs
 
-__all__ = ["Swimmer", "SwimmerOutputs", "SwimmerState", "SimulationResult", "SwimmerConvergenceError",
-           "Recorder", "INTEGRATORS", "memory_estimate", "available_memory", "SolverOptions",
-           "Globalize", "FarRetry", "StepAttempt", "NewtonResult", "FilmModel",
-           "build_film_model"]
+__all__ = ["Swimmer", "SwimmerOutputs", "SwimmerState", "SimulationResult",
+           "SwimmerConvergenceError", "Recorder", "INTEGRATORS", "memory_estimate",
+           "available_memory", "SolverOptions", "Globalize", "FarRetry", "StepAttempt",
+           "NewtonResult", "FilmModel", "build_film_model"]

@@ -402,7 +402,6 @@ def check_state_values(state, n):
     _check_chord(state.chord, n)
 
 
-
 @functools.cache
 def _output_kernels():
     """The compiled kernels of the outputs (imports numba on first use)."""
