@@ -25,16 +25,14 @@ AVAILABLE = importlib.util.find_spec("numba") is not None
 ENV = "SWIMMER_FMU_COMPILED"
 
 
-# os.environ's own mapping (bytes or str keys as the platform has them) and the
-# switch's key in it: a lookup there is what os.environ.get makes, without the
-# KeyError that get raises and catches inside when the variable is unset (2 us,
-# against 0.05 us, and the solver reads the switch about 15 times a step).
-# Another Python without them reads os.environ.
-_ENVIRON_DATA = getattr(os.environ, "_data", None)
+# The switch's key in os.environ's own mapping (bytes or str, as the platform keeps
+# them): a lookup there is what os.environ.get makes, without the KeyError that get
+# raises and catches inside when the variable is unset (2 us, against 0.2 us; the
+# solver reads the switch about 27 times a step).
 try:
     _ENV_KEY = os.environ.encodekey(ENV)
 except Exception:                # pragma: no cover - not CPython's os
-    _ENVIRON_DATA = None
+    _ENV_KEY = None
 
 
 def enabled():
@@ -42,12 +40,14 @@ def enabled():
     ``SWIMMER_FMU_COMPILED`` not ``0``; read at every call)."""
     if not AVAILABLE:
         return False
-    if _ENVIRON_DATA is None:    # pragma: no cover - not CPython's os
-        value = os.environ.get(ENV)
+    env = os.environ
+    data = getattr(env, "_data", None) if _ENV_KEY is not None else None
+    if data is None:             # another os, or os.environ replaced by a mapping
+        value = env.get(ENV)
     else:
-        value = _ENVIRON_DATA.get(_ENV_KEY)
+        value = data.get(_ENV_KEY)
         if value is not None:
-            value = os.environ.decodevalue(value)
+            value = env.decodevalue(value)
     return value is None or value.strip() != "0"
 
 

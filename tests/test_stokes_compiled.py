@@ -157,6 +157,14 @@ def test_switch_is_read_at_call_time(monkeypatch):
     assert _jit.enabled() == _jit.AVAILABLE
     del os.environ[_jit.ENV]
     assert _jit.enabled() == _jit.AVAILABLE
+    # os.environ replaced by a plain mapping (as a test might): read from that one
+    environ = os.environ
+    monkeypatch.setattr(os, "environ", {_jit.ENV: "0"})
+    assert not _jit.enabled()
+    monkeypatch.setattr(os, "environ", {})
+    assert _jit.enabled() == _jit.AVAILABLE
+    monkeypatch.setattr(os, "environ", environ)
+    assert _jit.enabled() == _jit.AVAILABLE
     monkeypatch.setattr(_jit, "AVAILABLE", False)
     assert not _jit.enabled()
     np.testing.assert_array_equal(single_layer_matrix(x, m.triangles, MU), want)
