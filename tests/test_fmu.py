@@ -5,7 +5,6 @@ import ctypes
 import gc
 import importlib.util
 import json
-import math
 import re
 import shutil
 import subprocess
