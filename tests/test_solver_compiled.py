@@ -1,14 +1,16 @@
 """The compiled (numba) Newton updates against their array forms.
 
-``shell.rotation_update`` (the multiplicative update of the nodal rotations), and
+``shell.rotation_update`` (the multiplicative update of the nodal rotations),
 ``StepProblem.translate``, ``StepProblem.drag_velocity`` and ``StepProblem.turn`` (the
 translation update with the increment's rigid rotation applied exactly, the
-velocities the drag acts on, and the largest turn of an increment) use compiled loops when numba is installed and ``SWIMMER_FMU_COMPILED`` is
-not ``0``, else numpy expressions. Same formulas: measured on the cases below, they
+velocities the drag acts on, and the largest turn of an increment), and the forming
+of the coupled tangent in ``StepProblem.factor_tangent`` use compiled loops when numba
+is installed and ``SWIMMER_FMU_COMPILED`` is not ``0``, else numpy expressions. Same formulas: measured on the cases below, they
 agree within 4e-16 of the largest entry (the 3 x 3 solve of the rigid fit is
 Gaussian elimination in the loop, LAPACK's in the array form); the bound asserted
 is 1e-13. A step solved with the compiled updates equals the array forms' step
-to the Newton tolerance.
+to the Newton tolerance. The coupled tangent is formed with the same operations on
+each entry in both forms, so it is compared bit for bit.
 """
 
 import numpy as np
@@ -16,7 +18,7 @@ import pytest
 
 from swimmer_fmu import Swimmer, SwimmerParameters, _jit
 from swimmer_fmu.shell import rotation_update
-from swimmer_fmu.solver.problem import StepProblem
+from swimmer_fmu.solver.problem import StepProblem, _couple_and_scale
 
 needs_numba = pytest.mark.skipif(not _jit.AVAILABLE, reason="numba is not installed")
 
@@ -129,3 +131,30 @@ def test_a_step_with_the_compiled_updates_equals_the_array_forms(forms):
 
     got, want = forms(run)
     assert np.max(np.abs(got - want)) < 1e-9 * p.length
+
+
+@needs_numba
+@pytest.mark.parametrize("n", [1, 4, 33])
+def test_coupled_tangent_is_formed_bit_for_bit(n, forms):
+    """The compiled one-pass forming of the coupled tangent (block added on the
+    translations, rows then columns scaled) gives the array form's bits, NaN, inf
+    and signed zeros included, and leaves the block as it was."""
+    rng = np.random.default_rng(11 + n)
+    K0 = rng.standard_normal((6 * n, 6 * n)) * 10.0 ** rng.integers(-6, 6, (6 * n, 6 * n))
+    A = rng.standard_normal((3 * n, 3 * n)) * 10.0 ** rng.integers(-6, 6, (3 * n, 3 * n))
+    K0[0, 1], K0[-1, 0], K0[1, 1], A[0, 0], A[-1, -1] = np.nan, -np.inf, -0.0, -0.0, np.inf
+    scale = np.ones(6 * n)
+    scale.reshape(n, 6)[:, :3] = 3.7e-4
+    scale[-1] = -2.5
+    A0 = A.copy()
+    got, want = forms(lambda: _couple_and_scale(K0.copy(), A, scale))
+    assert got.shape == want.shape == (6 * n, 6 * n)
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert np.array_equal(A.view(np.int64), A0.view(np.int64))
+    # the block did land on the translations only, scaled by both L's
+    i, j = (3 * n) // 2, 1
+    r, c = 6 * (i // 3) + i % 3, 6 * (j // 3) + j % 3
+    if np.isfinite(K0[r, c] + A[i, j]):
+        assert want[r, c] == (K0[r, c] + A[i, j]) * scale[r] * scale[c]
+    assert np.array_equal(want[3:6, 3:6], K0[3:6, 3:6] * scale[3:6, None] * scale[None, 3:6],
+                          equal_nan=True)

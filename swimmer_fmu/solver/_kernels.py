@@ -6,7 +6,8 @@ numba. Each kernel computes what its array form computes, with the same formulas
 :meth:`swimmer_fmu.solver.problem.StepProblem.translate` (the increment's rigid
 rotation applied exactly), :func:`drag_velocity` the velocities the drag acts
 on, :func:`turn` the largest turn of an increment (the fail-fast test of a
-try). On the demo's film (33 nodes) the array forms spend their time on numpy
+try), :func:`couple_and_scale` the coupled tangent formed from the shell's and the
+translation block, in the units it is factorized in. On the demo's film (33 nodes) the array forms spend their time on numpy
 calls over arrays of 33 x 3 values; these loops do the same arithmetic in a
 few microseconds. The two forms agree to round-off (``tests/test_solver_compiled.py``).
 """
@@ -19,7 +20,7 @@ import numpy as np
 
 from .._jit import njit as _jit
 
-__all__ = ["drag_velocity", "residual", "translate", "turn"]
+__all__ = ["couple_and_scale", "drag_velocity", "residual", "translate", "turn"]
 
 
 @_jit
@@ -160,3 +161,26 @@ def turn(X, delta, edges):
         if t > big or t != t:
             big = t
     return big
+
+
+@_jit
+def couple_and_scale(K, A, scale):
+    """In place of the shell tangent ``K`` (6N, 6N), the coupled tangent in equilibrated
+    units, as :meth:`StepProblem.factor_tangent`'s array form forms it: the translation
+    block ``A`` (3N, 3N) added on the translation rows and columns (``K[6i + a, 6j + b]
+    += A[3i + a, 3j + b]``, a, b < 3), then each entry times its row's ``scale``, then
+    times its column's. The same operations on each entry in the same order, so the
+    same bits; one pass over ``K`` instead of three, two of them strided."""
+    n = A.shape[0] // 3
+    n6 = K.shape[0]
+    for i in range(n):
+        for a in range(6):
+            r = 6 * i + a
+            if a < 3:
+                ra = 3 * i + a
+                for j in range(n):
+                    for b in range(3):
+                        K[r, 6 * j + b] = K[r, 6 * j + b] + A[ra, 3 * j + b]
+            sr = scale[r]
+            for c in range(n6):
+                K[r, c] = K[r, c] * sr * scale[c]

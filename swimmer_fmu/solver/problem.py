@@ -57,6 +57,23 @@ def _kernels():
     return k
 
 
+def _couple_and_scale(K, A, scale):
+    """The coupled tangent in equilibrated units, in place of the shell tangent ``K``
+    (6N, 6N): the translation block ``A`` (3N, 3N) added on the translation rows and
+    columns, then rows and columns times ``scale`` (6N,). One compiled pass
+    (:func:`._kernels.couple_and_scale`, the same bits) when
+    :func:`swimmer_fmu._jit.enabled`, else three array passes. Returns ``K``."""
+    if _jit.enabled():
+        _kernels().couple_and_scale(K, A, scale)
+        return K
+    n = A.shape[0] // 3
+    # the translation rows and columns of node i are 6 i .. 6 i + 2
+    K.reshape(n, 6, n, 6)[:, :3, :, :3] += A.reshape(n, 3, n, 3)
+    K *= scale[:, None]
+    K *= scale[None, :]
+    return K
+
+
 class Tangent:
     """A factorized coupled tangent, possibly of an earlier configuration turned by ``R``.
 
@@ -361,12 +378,7 @@ class StepProblem:
             floor = self.round_off_floor(X, Kt, Km, f_abs, vel)
         else:
             floor = 0.0
-        n = m.n_nodes
-        # the translation rows and columns of node i are 6 i .. 6 i + 2
-        Kt.reshape(n, 6, n, 6)[:, :3, :, :3] += A.reshape(n, 3, n, 3)
-        sc = m.dof_scale
-        Kt *= sc[:, None]
-        Kt *= sc[None, :]
+        _couple_and_scale(Kt, A, m.dof_scale)
         t2 = _time.perf_counter()
         try:
             # K^T: the transpose of the C-ordered K is Fortran-ordered, which LAPACK
