@@ -5,12 +5,12 @@
 translation update with the increment's rigid rotation applied exactly, the
 velocities the drag acts on, and the largest turn of an increment), and the forming
 of the coupled tangent in ``StepProblem.factor_tangent`` use compiled loops when numba
-is installed and ``SWIMMER_FMU_COMPILED`` is not ``0``, else numpy expressions. Same formulas: measured on the cases below, they
-agree within 4e-16 of the largest entry (the 3 x 3 solve of the rigid fit is
-Gaussian elimination in the loop, LAPACK's in the array form); the bound asserted
-is 1e-13. A step solved with the compiled updates equals the array forms' step
-to the Newton tolerance. The coupled tangent is formed with the same operations on
-each entry in both forms, so it is compared bit for bit.
+is installed and ``SWIMMER_FMU_COMPILED`` is not ``0``, else numpy expressions. Same
+formulas: measured on the cases below, they agree within 4e-16 of the largest entry
+(the 3 x 3 solve of the rigid fit is Gaussian elimination in the loop, LAPACK's in the
+array form); the bound asserted is 1e-13. A step solved with the compiled updates
+equals the array forms' step to the Newton tolerance. The coupled tangent is formed
+with the same operations on each entry in both forms, so it is compared bit for bit.
 """
 
 import numpy as np

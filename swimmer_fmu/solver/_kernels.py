@@ -7,9 +7,10 @@ numba. Each kernel computes what its array form computes, with the same formulas
 rotation applied exactly), :func:`drag_velocity` the velocities the drag acts
 on, :func:`turn` the largest turn of an increment (the fail-fast test of a
 try), :func:`couple_and_scale` the coupled tangent formed from the shell's and the
-translation block, in the units it is factorized in. On the demo's film (33 nodes) the array forms spend their time on numpy
-calls over arrays of 33 x 3 values; these loops do the same arithmetic in a
-few microseconds. The two forms agree to round-off (``tests/test_solver_compiled.py``).
+translation block, in the units it is factorized in. On the demo's film (33 nodes)
+the array forms spend their time on numpy calls over arrays of 33 x 3 values; these
+loops do the same arithmetic in a few microseconds. The two forms agree to round-off,
+:func:`couple_and_scale` bit for bit (``tests/test_solver_compiled.py``).
 """
 
 from __future__ import annotations
