@@ -151,10 +151,10 @@ def test_coupled_tangent_is_formed_bit_for_bit(n, forms):
     assert got.shape == want.shape == (6 * n, 6 * n)
     assert np.array_equal(got.view(np.int64), want.view(np.int64))
     assert np.array_equal(A.view(np.int64), A0.view(np.int64))
-    # the block did land on the translations only, scaled by both L's
+    # the block lands on the translations only, then its row's and column's factors
     i, j = (3 * n) // 2, 1
     r, c = 6 * (i // 3) + i % 3, 6 * (j // 3) + j % 3
-    if np.isfinite(K0[r, c] + A[i, j]):
-        assert want[r, c] == (K0[r, c] + A[i, j]) * scale[r] * scale[c]
+    assert np.isfinite(K0[r, c] + A[i, j])
+    assert want[r, c] == (K0[r, c] + A[i, j]) * scale[r] * scale[c]
     assert np.array_equal(want[3:6, 3:6], K0[3:6, 3:6] * scale[3:6, None] * scale[None, 3:6],
                           equal_nan=True)
