@@ -9,8 +9,11 @@ unidirectional Fn = 10, Mn = 10, L0/L = 0.1) the benchmark measures
    periodic state is made once with this tree's code and saved; then, in a
    fresh process per measurement, a swimmer of the measured tree loads it,
    advances one nominal step (warm-up, not timed: it includes numba's first
-   call) and times whole periods of ``advance(period)``; idle, then under the
-   benchmark's own CPU load (one busy process per core);
+   call) and times whole periods of ``advance(period)``, 3 on the 10x2 film and 1
+   on the others; it repeats that window from the same state (the same
+   computation) until 0.5 s of it are timed and takes the mean; idle, then under
+   the benchmark's own CPU load (one busy process per core), both in each
+   repetition: the loaded/idle ratio is that of the pair;
 2. the wall time of the main job, ``python -m controllers.demo`` with an FMU
    built beforehand (the build excluded, numba's first call in the FMU included);
 3. the FMU's overhead per ``doStep`` on the 10x2 film (16 steps per period, the
@@ -46,6 +49,8 @@ from bench_period import CASES, CpuLoad, baseline_worktree, spread
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 FULL_CASES = "10x2/16,10x2/6,20x4/6,41x9/6"
+MIN_WALL = 0.5        # s: a period measurement repeats its window for at least this
+MAX_WINDOWS = 50
 QUICK_CASES = "10x2/16,10x2/6,20x4/6"
 
 
@@ -81,18 +86,26 @@ def child_period(design, nx, ny, steps, path):
     from swimmer_fmu import Swimmer
     p = _params(design, nx, ny, steps)
     sim = Swimmer(p)
-    _load_state(sim, path)
-    # warm-up (numba's first call): one step of the nominal length, the length the
-    # periods are made of, as a host stepping the swimmer continuously makes them
-    sim.advance(sim.dt)
     periods = 3 if nx * ny <= 20 else 1
-    x0 = sim.centroid[0]
-    t0 = time.perf_counter()
-    for _ in range(periods):
-        sim.advance(p.period)
-    wall = (time.perf_counter() - t0) / periods
+    windows, wall = 0, 0.0
+    # the same window again from the same state (the same computation, bit for bit)
+    # until MIN_WALL of wall in all: one window on the 10x2 film lasts a few
+    # scheduler slices, and alone it would measure the scheduler under load
+    while windows < 1 or (wall < MIN_WALL and windows < MAX_WINDOWS):
+        _load_state(sim, path)
+        # warm-up (numba's first call in the first window): one step of the nominal
+        # length, the length the periods are made of, as a host stepping the swimmer
+        # continuously makes them
+        sim.advance(sim.dt)
+        x0 = sim.centroid[0]
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            sim.advance(p.period)
+        wall += time.perf_counter() - t0
+        windows += 1
     u = (sim.centroid[0] - x0) / (periods * p.period) / p.speed_scale
-    return {"wall": wall, "period": p.period, "u_star": float(u)}
+    return {"wall": wall / (windows * periods), "period": p.period, "u_star": float(u),
+            "windows": windows}
 
 
 def _load_state(sim, path):
@@ -193,22 +206,25 @@ def _ratio(base, this):
 
 
 def measure_periods(trees, cases, states, repeat, conditions):
-    """Wall per period: {(case, side, condition): [s, ...]}, and U* per (case, side)."""
+    """Wall per period: {(case, side, condition): [s, ...]}, and U* per (case, side).
+
+    Each repetition measures every case idle and then loaded, so that the two
+    measurements of a loaded/idle pair are minutes apart at most, not a whole run."""
     sides = list(trees)
     times = {(c, s, k): [] for c in cases for s in sides for k in conditions}
     info = {}
-    for cond in conditions:
-        with (CpuLoad() if cond == "load" else contextlib.nullcontext()):
-            for rep in range(repeat):
-                order = sides if rep % 2 == 0 else sides[::-1]
+    for rep in range(repeat):
+        order = sides if rep % 2 == 0 else sides[::-1]
+        for cond in conditions:
+            with (CpuLoad() if cond == "load" else contextlib.nullcontext()):
                 for case in cases:
                     for side in order:
                         r = run_child(trees[side], "period", *case, states[case])
                         times[(case, side, cond)].append(r["wall"])
                         info[(case, side)] = r
                         print(f"  {cond:4s} rep {rep} {_name(case):>24s} {side:8s} "
-                              f"{r['wall'] * 1e3:8.1f} ms/period  U* {r['u_star']:.6f}",
-                              flush=True)
+                              f"{r['wall'] * 1e3:8.1f} ms/period  U* {r['u_star']:.6f} "
+                              f"({r['windows']} windows)", flush=True)
     return times, info
 
 
@@ -229,8 +245,8 @@ def report_periods(trees, cases, times, info, conditions):
                 row += f"  {c}: {spread([x * 1e3 for x in w]):>22s} ms, " \
                        f"RTF {T / statistics.median(w):7.3f}"
             if "load" in conditions:
-                idle = statistics.median(times[(case, side, "idle")])
-                row += f"  load/idle {spread([t / idle for t in times[(case, side, 'load')]])}"
+                pairs = zip(times[(case, side, "load")], times[(case, side, "idle")])
+                row += f"  load/idle {spread([t / i for t, i in pairs])}"
             print(row)
     if "baseline" in trees:
         print("\nspeed-up per period (baseline / this tree), median [min-max] of paired runs")
