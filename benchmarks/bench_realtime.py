@@ -83,15 +83,20 @@ def child_prepare(design, nx, ny, steps, path):
 def child_period(design, nx, ny, steps, path):
     """Wall time per period from the saved state, with whatever ``swimmer_fmu`` is
     importable."""
+    import hashlib
+
     from swimmer_fmu import Swimmer
     p = _params(design, nx, ny, steps)
     sim = Swimmer(p)
+    fresh = sim.get_state()          # what the loaded state does not set comes from here
     periods = 3 if nx * ny <= 20 else 1
-    windows, wall = 0, 0.0
-    # the same window again from the same state (the same computation, bit for bit)
-    # until MIN_WALL of wall in all: one window on the 10x2 film lasts a few
-    # scheduler slices, and alone it would measure the scheduler under load
+    windows, wall, ends = 0, 0.0, set()
+    # the same window again from the same state (the same computation, bit for bit:
+    # checked on the end state) until MIN_WALL of wall in all: one window on the 10x2
+    # film lasts a few scheduler slices, and alone it would measure the scheduler
+    # under load
     while windows < 1 or (wall < MIN_WALL and windows < MAX_WINDOWS):
+        sim.set_state(fresh)
         _load_state(sim, path)
         # warm-up (numba's first call in the first window): one step of the nominal
         # length, the length the periods are made of, as a host stepping the swimmer
@@ -103,9 +108,11 @@ def child_period(design, nx, ny, steps, path):
             sim.advance(p.period)
         wall += time.perf_counter() - t0
         windows += 1
+        end = sim.get_state()
+        ends.add(hashlib.sha256(end.positions.tobytes() + end.rotations.tobytes()).digest())
     u = (sim.centroid[0] - x0) / (periods * p.period) / p.speed_scale
     return {"wall": wall / (windows * periods), "period": p.period, "u_star": float(u),
-            "windows": windows}
+            "windows": windows, "same": len(ends) == 1}
 
 
 def _load_state(sim, path):
@@ -224,7 +231,8 @@ def measure_periods(trees, cases, states, repeat, conditions):
                         info[(case, side)] = r
                         print(f"  {cond:4s} rep {rep} {_name(case):>24s} {side:8s} "
                               f"{r['wall'] * 1e3:8.1f} ms/period  U* {r['u_star']:.6f} "
-                              f"({r['windows']} windows)", flush=True)
+                              f"({r['windows']} windows"
+                              + ("" if r["same"] else ", NOT the same bits") + ")", flush=True)
     return times, info
 
 
