@@ -114,16 +114,25 @@ def child_time(design, nx, ny, path):
             "package": os.path.dirname(os.path.dirname(swimmer_fmu.__file__))}
 
 
-def run_child(tree, mode, design, nx, ny, path, env_extra=None):
+def run_in_tree(script, tree, args, env_extra=None):
+    """Run ``script --child ARGS`` in a fresh process that imports the package of
+    ``tree`` (PYTHONPATH and working directory); the JSON value of its last output
+    line. ``RuntimeError`` with the tail of its stderr if it fails. The benchmarks
+    that compare two trees (this one, bench_realtime, bench_transient) run their
+    measurements so."""
     env = dict(os.environ)
     env.update(env_extra or {})
     env["PYTHONPATH"] = tree
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", mode, design,
-           str(nx), str(ny), path]
+    cmd = [sys.executable, os.path.abspath(script), "--child", *map(str, args)]
     res = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if res.returncode != 0:
-        raise RuntimeError(f"child {mode} {design} {nx}x{ny} in {tree} failed:\n{res.stderr}")
+        raise RuntimeError(f"child {' '.join(map(str, args))} in {tree} failed:\n"
+                           f"{res.stderr[-3000:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def run_child(tree, mode, design, nx, ny, path, env_extra=None):
+    return run_in_tree(__file__, tree, [mode, design, nx, ny, path], env_extra)
 
 
 class CpuLoad:

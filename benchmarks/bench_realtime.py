@@ -44,7 +44,7 @@ import sys
 import tempfile
 import time
 
-from bench_period import CASES, CpuLoad, baseline_worktree, spread
+from bench_period import CASES, CpuLoad, baseline_worktree, run_in_tree, spread
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -182,12 +182,7 @@ def child_fmu(fmu_path, n_steps):
 
 
 def run_child(tree, *args):
-    env = dict(os.environ, PYTHONPATH=tree)
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", *map(str, args)]
-    res = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
-    if res.returncode != 0:
-        raise RuntimeError(f"child {args} in {tree} failed:\n{res.stderr[-3000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    return run_in_tree(__file__, tree, args)
 
 
 def run_demo(tree, fmu, out):

@@ -43,7 +43,6 @@ import math
 import os
 import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -106,7 +105,7 @@ def child(design, nx, ny, steps, seconds, field_min, field_max, inner):
 
 def compare(a, nx, ny):
     """``--baseline``: the transient of this tree against that of ``a.baseline``."""
-    from bench_period import baseline_worktree, spread
+    from bench_period import baseline_worktree, run_in_tree, spread
     here = os.path.dirname(os.path.abspath(__file__))
     root = os.path.dirname(here)
     args = [a.design, nx, ny, a.steps, a.seconds, a.field_min, a.field_max, a.inner]
@@ -122,13 +121,10 @@ def compare(a, nx, ny):
         for r in range(a.repeat):
             names = list(trees) if r % 2 == 0 else list(trees)[::-1]
             for name in names:
-                env = dict(os.environ, PYTHONPATH=trees[name])
-                res = subprocess.run([sys.executable, os.path.abspath(__file__), "--child",
-                                      json.dumps(args)], env=env, cwd=trees[name],
-                                     capture_output=True, text=True)
-                if res.returncode != 0:
-                    raise SystemExit(f"the run of {name} failed:\n{res.stderr[-3000:]}")
-                c = json.loads(res.stdout.strip().splitlines()[-1])
+                try:
+                    c = run_in_tree(__file__, trees[name], [json.dumps(args)])
+                except RuntimeError as exc:
+                    raise SystemExit(f"the run of {name} failed: {exc}") from None
                 runs[name].append(c)
                 print(f"  rep {r} {name:18s} {c['wall'] / c['steps'] * 1e3:6.2f} ms/step")
     print("\nper solver step, median [min-max] over the repetitions")
